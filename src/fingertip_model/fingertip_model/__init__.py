@@ -1,0 +1,1 @@
+"""Cantilever-chain model of a soft fingertip (pure Python core; imports no rclpy)."""

@@ -1,0 +1,1 @@
+"""Fingertip force-sensor drivers, emulator and bag tools."""

@@ -1,0 +1,30 @@
+from setuptools import find_packages, setup
+
+PACKAGE = "fingertip_sensors"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml", "README.md"]),
+        (f"share/{PACKAGE}/config", ["config/micro_sensor.yaml", "config/pd3.yaml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="Fingertip slip-detection maintainers",
+    maintainer_email="maintainers@fingertip-slip.dev",
+    description="Fingertip force-sensor drivers, device emulator and bag replay/record.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "micro_sensor_driver = fingertip_sensors.micro_sensor_node:main",
+            "pd3_driver = fingertip_sensors.pd3_node:main",
+            "sensor_emulator = fingertip_sensors.emulator_node:main",
+            "bag_replay = fingertip_sensors.bag_replay_node:main",
+            "bag_record = fingertip_sensors.bag_record_node:main",
+        ],
+    },
+)
