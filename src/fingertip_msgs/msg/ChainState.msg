@@ -15,7 +15,8 @@ int32[] index                  # cantilever index k [-]
 float64[] rest_position        # x_k = k * l0, free-end position before the drag [m]
 float64[] position             # X_k: absolute tangential position of the free end [m]
 float64[] velocity             # X_k' [m/s]
-float64[] friction             # friction force on the free end, + along +x [N]
+float64[] friction             # f_k of MODEL.md: the surface pushes the free end with -f_k, so
+                               # f_k > 0 resists a drag towards +x [N]
 float64[] normal_force         # F_n,k [N]
 uint8[] state                  # STATE_* per cantilever
 float64[] first_slip_time      # time of the first slip since the drag began [s]; NaN: not yet

@@ -3,9 +3,9 @@
 
 std_msgs/Header header
 
-float64 total_friction         # sum of the free ends' friction forces [N] (the paper's Fig. 4)
+float64 total_friction         # sum of f_k over the ends (ChainState.friction sign) [N] (the paper's Fig. 4)
 float64 total_normal_force     # sum of F_n,k [N]
-float64 friction_moment        # moment of the friction forces about the equator [N m]
+float64 friction_moment        # moment about the equator of the friction forces, sum f_k * h [N m]
 float64 stick_ratio            # stuck ends / ends in contact [-], 1 = full stick, 0 = gross slip
 uint32 count_stuck             # ends in STATE_STICK [-]
 uint32 count_slipping          # ends in STATE_SLIP [-]
