@@ -14,11 +14,12 @@ import sys
 import time
 
 import rclpy
+from _msg_samples import samples
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from _msg_samples import samples
-
-QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+QOS = QoSProfile(
+    depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 DEADLINE_S = 30.0
 
 

@@ -11,9 +11,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from rclpy.serialization import deserialize_message
-
 from _msg_samples import samples
+from rclpy.serialization import deserialize_message
 
 pytestmark = pytest.mark.ros
 HERE = Path(__file__).parent
@@ -26,7 +25,7 @@ def _same(a: Any, b: Any, path: str) -> list[str]:
         for field in a.get_fields_and_field_types():
             out += _same(getattr(a, field), getattr(b, field), f"{path}.{field}")
         return out
-    if isinstance(a, str | bytes) or not isinstance(a, Sequence) and not hasattr(a, "__len__"):
+    if isinstance(a, str | bytes) or (not isinstance(a, Sequence) and not hasattr(a, "__len__")):
         if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
             return []
         return [] if a == b and type(a) is type(b) else [f"{path}: sent {a!r}, received {b!r}"]
@@ -41,7 +40,8 @@ def test_samples_set_every_field() -> None:
     for name, msg in samples().items():
         default = type(msg)()
         for field in msg.get_fields_and_field_types():
-            assert _same(getattr(msg, field), getattr(default, field), field), f"{name}.{field} left at default"
+            differs = _same(getattr(msg, field), getattr(default, field), field)
+            assert differs, f"{name}.{field} left at default"
 
 
 def test_every_message_round_trips_between_processes(ros_env: dict[str, str]) -> None:

@@ -28,7 +28,9 @@ def _scratch_workspace(tmp_path: Path) -> Path:
     return ws
 
 
-def _run(cmd: list[str | Path], env: dict[str, str], timeout: float = 300) -> subprocess.CompletedProcess[str]:
+def _run(
+    cmd: list[str | Path], env: dict[str, str], timeout: float = 300
+) -> subprocess.CompletedProcess[str]:
     return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout, check=False)
 
 
