@@ -1,0 +1,213 @@
+"""Measurement harness: CPU time, isolation with a hard time cap, peak memory, machine facts.
+
+Timing is process CPU time (``time.process_time``), not wall time: the benchmark machine is
+shared, and CPU time is what a solver costs whatever else runs beside it. Each figure is the
+median of repeated runs after a warm-up run that is excluded (and reported: it carries numba's
+compile or cache-load time).
+
+Every measured cell runs in a forked child so that a solver that hangs or blows up memory is
+killed at its cap and reported as such ("timed out after X s") instead of stalling the run.
+Fork, not spawn: the child inherits the parent's imports, compiled kernels and reference
+results, so starting it costs milliseconds.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from importlib import metadata
+from multiprocessing.connection import Connection
+from typing import Any, TypeVar
+
+__all__ = ["Outcome", "Timing", "isolated", "machine", "peak_memory", "time_cpu"]
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class Timing:
+    """CPU seconds of one callable: median over ``repeats`` runs after one excluded warm-up."""
+
+    median: float
+    runs: tuple[float, ...]
+    warmup: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {"median_s": self.median, "runs_s": list(self.runs), "warmup_s": self.warmup}
+
+
+def time_cpu(fn: Callable[[], T], *, repeats: int = 5, budget_s: float = 5.0,
+             warmup: bool = True) -> tuple[Timing, T]:
+    """Run ``fn`` once to warm up, then up to ``repeats`` times within ``budget_s`` CPU seconds.
+
+    When the warm-up alone used the budget, it is the only run and is reported as the median
+    with ``runs`` empty (the report marks such a figure as a single cold run).
+    """
+    warm = 0.0
+    if warmup:
+        t0 = time.process_time()
+        value = fn()
+        warm = time.process_time() - t0
+        if warm > budget_s:
+            return Timing(warm, (), warm), value
+    runs: list[float] = []
+    while len(runs) < repeats and (not runs or sum(runs) < budget_s):
+        t0 = time.process_time()
+        value = fn()
+        runs.append(time.process_time() - t0)
+    return Timing(statistics.median(runs), tuple(runs), warm), value
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What an isolated call gave: status "ok", "timeout", "error" or "crashed"."""
+
+    status: str
+    value: Any = None
+    message: str = ""
+    wall_s: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _child(conn: Connection, fn: Callable[[], Any]) -> None:
+    try:
+        value = fn()
+        conn.send(("ok", value, ""))
+    except BaseException as exc:  # the parent reports whatever went wrong, by name
+        tb = traceback.format_exc(limit=4)
+        conn.send(("error", None, f"{type(exc).__name__}: {exc}\n{tb}"))
+    finally:
+        conn.close()
+
+
+def isolated(fn: Callable[[], Any], timeout_s: float) -> Outcome:
+    """Call ``fn`` in a forked child, killed after ``timeout_s`` wall seconds.
+
+    The value must be picklable (keep it small: measures and timings, not whole results).
+    """
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(child, fn), daemon=True)
+    t0 = time.perf_counter()
+    proc.start()
+    child.close()
+    try:
+        if parent.poll(timeout_s):
+            try:
+                status, value, message = parent.recv()
+            except EOFError:
+                status, value, message = "crashed", None, "child exited without a result"
+        else:
+            status, value, message = "timeout", None, f"timed out after {timeout_s:g} s"
+    finally:
+        wall = time.perf_counter() - t0
+        if proc.is_alive():
+            proc.kill()
+        proc.join(5.0)
+        parent.close()
+    if status == "crashed" and proc.exitcode is not None and proc.exitcode < 0:
+        message = f"child killed by signal {-proc.exitcode} (e.g. out of memory)"
+    return Outcome(status, value, message, wall)
+
+
+_MEMORY_SCRIPT = r"""
+import json, resource, sys, time, tracemalloc
+spec = json.loads(sys.argv[1])
+from fingertip_model import simulate
+from fingertip_model.scene import Scene
+scene = Scene(**spec["scene"])
+if spec.get("warm"):
+    simulate(scene.replace(duration=min(scene.duration, 1e-3)), solver=spec["solver"], **spec["options"])
+base_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+tracemalloc.start()
+t0 = time.process_time()
+result = simulate(scene, solver=spec["solver"], **spec["options"])
+cpu = time.process_time() - t0
+_, peak = tracemalloc.get_traced_memory()
+tracemalloc.stop()
+rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps({"tracemalloc_peak_bytes": peak, "maxrss_kib": rss, "baseline_maxrss_kib": base_rss,
+                  "cpu_s": cpu, "samples": int(result.time.size)}))
+"""
+
+
+def peak_memory(scene_fields: dict[str, Any], solver: str, options: dict[str, Any],
+                timeout_s: float, *, warm: bool = True) -> dict[str, Any]:
+    """Peak memory of one ``simulate`` call in a fresh interpreter.
+
+    Two figures, because neither alone is honest: tracemalloc's peak counts every allocation
+    made through Python's allocators during the call (numpy arrays included) and nothing else;
+    max RSS counts the whole process (interpreter, numpy, scipy, numba), of which the figure
+    before the call is reported as the baseline. A warm-up call on a 1 ms run first loads
+    compiled kernels so their cost is in the baseline, not in the solver's figure.
+    """
+    spec = json.dumps({"scene": scene_fields, "solver": solver, "options": options, "warm": warm})
+    try:
+        proc = subprocess.run([sys.executable, "-c", _MEMORY_SCRIPT, spec], capture_output=True,
+                              text=True, timeout=timeout_s, check=False, env=os.environ.copy())
+    except subprocess.TimeoutExpired:
+        return {"status": "timeout", "message": f"timed out after {timeout_s:g} s"}
+    if proc.returncode != 0:
+        tail = proc.stderr.strip().splitlines()[-1:] or ["no output"]
+        return {"status": "error", "message": tail[0]}
+    out: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
+    out["status"] = "ok"
+    return out
+
+
+def _version(dist: str) -> str | None:
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def machine() -> dict[str, Any]:
+    """The facts a reader needs to weigh the timings."""
+    affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    try:
+        load = os.getloadavg()
+    except OSError:
+        load = (float("nan"),) * 3
+    mem_total = None
+    try:
+        with open("/proc/meminfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("MemTotal"):
+                    mem_total = int(line.split()[1]) * 1024
+                    break
+    except OSError:
+        pass
+    return {
+        "cpu_model": _cpu_model(),
+        "cores_usable": affinity,
+        "cores_total": os.cpu_count(),
+        "memory_bytes": mem_total,
+        "load_average_at_start": list(load),
+        "platform": platform.platform(),
+        "python": sys.version.split()[0],
+        "versions": {name: _version(name) for name in ("numpy", "scipy", "numba", "matplotlib", "mujoco")},
+        "thread_env": {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                                       "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")},
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }

@@ -1,0 +1,148 @@
+"""The result of one simulation: time series per cantilever, derived totals and the energy balance."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fingertip_model.chain import Chain
+from fingertip_model.energy import EnergyBalance
+
+__all__ = ["EnergyBalance", "Result", "first_slip_times", "gross_slip_time"]
+
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+# A solver that can evaluate its own solution anywhere gives the Result this hook, so that
+# sample() is exact rather than interpolated.
+Sampler = Callable[[FloatArray], "Result"]
+
+
+@dataclass(frozen=True)
+class Result:
+    """Arrays (m,) over time, (m, n) over time and cantilevers k = chain.index (-N .. N).
+
+    ``position`` and ``velocity`` are the free ends' tangential displacement X_k from their rest
+    positions (``chain.rest_position``) and its rate; ``friction`` is f_k of MODEL.md
+    (m X'' = k_b (s - X) + links - f): positive when it resists a drag towards +x.
+    """
+
+    solver: str
+    chain: Chain
+    time: FloatArray
+    base_position: FloatArray
+    base_velocity: FloatArray
+    position: FloatArray
+    velocity: FloatArray
+    friction: FloatArray
+    stuck: BoolArray
+    first_slip_time: FloatArray
+    gross_slip_time: float
+    energy: EnergyBalance
+    stats: dict[str, Any] = field(default_factory=dict)
+    sampler: Sampler | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def normal_force(self) -> FloatArray:
+        return self.chain.normal_force
+
+    @property
+    def total_friction(self) -> FloatArray:
+        """Sum of the friction forces on all free ends (the paper's Fig. 4) [N]."""
+        return np.asarray(np.sum(self.friction, axis=1), dtype=np.float64)
+
+    @property
+    def friction_moment(self) -> FloatArray:
+        """Moment of the friction forces about the equator: h * sum f_k [N m] (lever arm h)."""
+        return self.chain.height * self.total_friction
+
+    @property
+    def centre_shear(self) -> FloatArray:
+        """Base reaction of the centre cantilever, k_b,0 (s - X_0) [N] (the micro sensor's shear)."""
+        c = self.chain.centre
+        return np.asarray(self.chain.bending_stiffness[c] * (self.base_position - self.position[:, c]),
+                          dtype=np.float64)
+
+    @property
+    def centre_normal(self) -> FloatArray:
+        """Normal force on the centre cantilever, F_n,0 [N] (constant: no normal-tangential coupling)."""
+        return np.full(self.time.shape, self.chain.normal_force[self.chain.centre])
+
+    @property
+    def slip_order(self) -> NDArray[np.int64]:
+        """Indices k sorted by first-slip time (ends that never slipped left out)."""
+        t = self.first_slip_time
+        slipped = np.flatnonzero(np.isfinite(t))
+        order = slipped[np.argsort(t[slipped], kind="stable")]
+        return np.asarray(self.chain.index[order], dtype=np.int64)
+
+    def sample(self, times: ArrayLike) -> Result:
+        """The result on another time grid: exact when the solver gave a sampler, else linear."""
+        tt = np.asarray(times, dtype=np.float64)
+        if tt.ndim != 1 or tt.size == 0:
+            raise ValueError(f"times: got shape {tt.shape}; allowed: a non-empty 1-D array")
+        if self.sampler is not None:
+            return self.sampler(tt)
+
+        def lin(a: FloatArray) -> FloatArray:
+            if a.ndim == 1:
+                return np.asarray(np.interp(tt, self.time, a), dtype=np.float64)
+            return np.stack([np.interp(tt, self.time, a[:, i]) for i in range(a.shape[1])], axis=1)
+
+        idx = np.clip(np.searchsorted(self.time, tt, side="right") - 1, 0, len(self.time) - 1)
+        return Result(solver=self.solver, chain=self.chain, time=tt,
+                      base_position=lin(self.base_position), base_velocity=self.base_velocity[idx],
+                      position=lin(self.position), velocity=lin(self.velocity),
+                      friction=lin(self.friction), stuck=self.stuck[idx],
+                      first_slip_time=self.first_slip_time, gross_slip_time=self.gross_slip_time,
+                      energy=self.energy.interpolate(self.time, tt), stats=dict(self.stats))
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready scalars."""
+        def num(x: float) -> float | None:
+            return None if not np.isfinite(x) else float(x)
+
+        return {
+            "solver": self.solver,
+            "n_cantilevers": int(self.chain.n),
+            "k": [int(k) for k in self.chain.index],
+            "normal_force": [float(x) for x in self.chain.normal_force],
+            "first_slip_time": {str(int(k)): num(float(t))
+                                for k, t in zip(self.chain.index, self.first_slip_time, strict=True)},
+            "slip_order": [int(k) for k in self.slip_order],
+            "gross_slip_time": num(self.gross_slip_time),
+            "max_total_friction": float(np.max(self.total_friction)) if self.time.size else None,
+            "energy": {
+                "work": float(self.energy.work[-1]),
+                "elastic": float(self.energy.elastic[-1]),
+                "kinetic": float(self.energy.kinetic[-1]),
+                "friction_dissipation": float(self.energy.friction_dissipation[-1]),
+                "damping_dissipation": float(self.energy.damping_dissipation[-1]),
+                "max_abs_residual": float(np.max(np.abs(self.energy.residual))),
+                "relative_residual": self.energy.relative_residual,
+            },
+            "stats": {k: v for k, v in self.stats.items() if isinstance(v, int | float | str | bool)},
+        }
+
+
+def first_slip_times(time: FloatArray, stuck: BoolArray) -> FloatArray:
+    """For sampled solvers: the first sample time at which each end is not stuck (NaN if never)."""
+    slipping = ~stuck
+    out = np.full(stuck.shape[1], np.nan)
+    any_slip = slipping.any(axis=0)
+    first = np.argmax(slipping, axis=0)
+    out[any_slip] = time[first[any_slip]]
+    return out
+
+
+def gross_slip_time(first_slip: FloatArray) -> float:
+    """t_A: when the last end starts to slide (NaN unless every end has slipped)."""
+    if first_slip.size == 0 or not np.all(np.isfinite(first_slip)):
+        return float("nan")
+    return float(np.max(first_slip))

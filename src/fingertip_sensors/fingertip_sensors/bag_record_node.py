@@ -1,0 +1,213 @@
+"""bag_record: subscribe to topics raw and write them to a rosbag2 MCAP bag with their definitions.
+
+Topics are subscribed once the graph shows a publisher (the type comes from the graph), with a QoS
+adapted to the publishers' offers, which are stored in the bag for the replay. The writing is
+``bag_writer.McapBagWriter``; the definitions come from ``bag_types``. SIGINT and SIGTERM only set
+a flag (no I/O in the handler): the main loop then closes the bag, leaving a complete one. A
+periodic flush bounds what a hard kill can lose. See ``doc/bags.md``.
+
+Exit status: 0 after a clean stop, 1 when the bag cannot be written, 2 for a bad parameter.
+"""
+
+from __future__ import annotations
+
+import importlib
+import signal
+import sys
+import threading
+import time
+from types import FrameType
+from typing import Any
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+from .bag_io import BagError
+from .bag_node_params import ParamSpec, declare_all, non_negative, one_of, positive
+from .bag_types import interface_dirs, make_typestore, message_definition
+from .bag_writer import McapBagWriter
+
+_SPECS = [
+    ParamSpec("output", "", "directory of the new rosbag2 bag; must not exist yet [-]"),
+    ParamSpec("topics", [], "absolute names of the topics to record [-]; at least one"),
+    ParamSpec(
+        "flush_period",
+        0.5,
+        "close the MCAP chunk and flush to the OS this often [s], (0, 60]",
+        validate=positive("flush_period", "s", 60.0),
+        float_range=(0.001, 60.0),
+    ),
+    ParamSpec(
+        "discovery_period",
+        0.1,
+        "look for publishers of missing topics this often [s], (0, 10]",
+        validate=positive("discovery_period", "s", 10.0),
+        float_range=(0.001, 10.0),
+    ),
+    ParamSpec(
+        "compression",
+        "zstd",
+        "MCAP chunk compression: none, zstd or lz4 [-]",
+        validate=one_of("compression", ("none", "zstd", "lz4")),
+    ),
+    ParamSpec(
+        "max_duration",
+        0.0,
+        "stop by itself after this long [s], >= 0; 0: until a signal",
+        validate=non_negative("max_duration", "s"),
+    ),
+    ParamSpec("depth", 1000, "subscription queue depth [messages], >= 1"),
+]
+
+
+class BagRecordNode(Node):
+    """Records the requested topics; ``close()`` finishes the bag."""
+
+    def __init__(self) -> None:
+        super().__init__("bag_record")
+        self.params, errors = declare_all(self, _SPECS)
+        if not self.params["topics"]:
+            errors.append("parameter topics is empty; expected at least one absolute topic name")
+        if not self.params["output"]:
+            errors.append("parameter output is empty; expected the path of a new bag directory")
+        if not isinstance(self.params["depth"], int) or self.params["depth"] < 1:
+            errors.append(f"parameter depth is {self.params['depth']!r}; expected an integer >= 1")
+        self.exit_code = 0
+        self.stop_requested = threading.Event()
+        self._lock = threading.Lock()
+        self._writer: McapBagWriter | None = None
+        self._pending = [t if t.startswith("/") else "/" + t for t in self.params["topics"]]
+        self._subs: dict[str, Any] = {}
+        if errors:
+            for reason in errors:
+                self.get_logger().error(reason)
+            self.exit_code = 2
+            return
+        try:
+            self._store = make_typestore(interface_dirs())
+            self._writer = McapBagWriter(self.params["output"], compression=self.params["compression"])
+        except BagError as err:
+            self.get_logger().error(str(err))
+            self.exit_code = 1
+            return
+        self._started = time.monotonic()
+        self.create_timer(self.params["discovery_period"], self._discover)
+        self.create_timer(self.params["flush_period"], self._flush)
+        self._discover()
+        self.get_logger().info(f"recording {self._pending} into {self.params['output']}")
+
+    def _discover(self) -> None:
+        if self.params["max_duration"] > 0 and time.monotonic() - self._started > self.params["max_duration"]:
+            self.stop_requested.set()
+        for topic in list(self._pending):
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            msgtype = infos[0].topic_type
+            try:
+                msgdef, type_hash = message_definition(self._store, msgtype)
+                package, _, name = msgtype.partition("/msg/")
+                cls = getattr(importlib.import_module(f"{package}.msg"), name)
+            except (BagError, ImportError, AttributeError) as err:
+                self.get_logger().error(f"cannot record {topic} of type {msgtype}: {err}")
+                self._pending.remove(topic)
+                continue
+            offers = [_to_rosbags_qos(i.qos_profile) for i in infos]
+            with self._lock:
+                assert self._writer is not None
+                self._writer.add_topic(topic, msgtype, msgdef, type_hash, offers)
+            self._subs[topic] = self.create_subscription(
+                cls,
+                topic,
+                lambda data, t=topic: self._on_message(t, data),
+                self._request_qos(offers),
+                raw=True,
+            )
+            self._pending.remove(topic)
+            self.get_logger().info(f"subscribed to {topic} ({msgtype})")
+
+    def _request_qos(self, offers: list[Qos]) -> QoSProfile:
+        # As rosbag2 does: reliable/transient-local only when every publisher offers it, so all match.
+        reliable = all(o.reliability == QosReliability.RELIABLE for o in offers)
+        transient = all(o.durability == QosDurability.TRANSIENT_LOCAL for o in offers)
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.params["depth"],
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE,
+        )
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        stamp = self.get_clock().now().nanoseconds
+        with self._lock:
+            if self._writer is not None:
+                self._writer.write(topic, stamp, bytes(data))
+
+    def _flush(self) -> None:
+        with self._lock:
+            if self._writer is not None:
+                self._writer.flush()
+
+    def close(self) -> None:
+        """Finish the bag (footer, summary, metadata.yaml) and log what it holds."""
+        with self._lock:
+            writer, self._writer = self._writer, None
+        if writer is None:
+            return
+        writer.close()
+        counts = writer.topic_counts
+        self.get_logger().info(
+            f"wrote {writer.message_count} messages to {writer.path}: "
+            + ", ".join(f"{t}: {n}" for t, n in counts.items())
+            + (f"; never saw a publisher of {self._pending}" if self._pending else "")
+        )
+
+
+def _to_rosbags_qos(profile: QoSProfile) -> Qos:
+    def t(duration: Any) -> QosTime:
+        sec, nsec = divmod(int(duration.nanoseconds), 1_000_000_000)
+        return QosTime(sec, nsec)
+
+    return Qos(
+        QosHistory(int(profile.history)),
+        int(profile.depth),
+        QosReliability(int(profile.reliability)),
+        QosDurability(int(profile.durability)),
+        t(profile.deadline),
+        t(profile.lifespan),
+        QosLiveliness(int(profile.liveliness)),
+        t(profile.liveliness_lease_duration),
+        bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point: record until SIGINT/SIGTERM (or max_duration), then close the bag."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = BagRecordNode()
+    code = node.exit_code
+    if code == 0:
+
+        def _on_signal(signum: int, frame: FrameType | None) -> None:
+            node.stop_requested.set()  # only a flag: the bag is closed by the main loop below
+
+        signal.signal(signal.SIGINT, _on_signal)
+        signal.signal(signal.SIGTERM, _on_signal)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            while not node.stop_requested.is_set():
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            node.close()
+    node.destroy_node()
+    rclpy.try_shutdown()
+    sys.exit(code)
+
+
+if __name__ == "__main__":
+    main()

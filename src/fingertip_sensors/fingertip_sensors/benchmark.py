@@ -1,0 +1,230 @@
+"""Driver benchmark: 1 kHz for a minute per driver, CPU share, frame-to-message delay, 1 % corruption.
+
+Run from a shell with ``. scripts/env.sh`` (loopback DDS, a domain of its own)::
+
+    python -m fingertip_sensors.benchmark [--duration 60] [--corrupt-duration 20] [--sensor pd3 ...]
+
+Per sensor it starts the installed driver executable against an emulator on a real pty (in this
+process), subscribes to the wrench topic, and prints: samples sent and received, lost samples (the
+driver's own counter-based count, from /diagnostics), the driver process's CPU share of one core,
+and the delay from the write of a frame's last byte to the pty until the message is in this
+process's subscription callback (an upper bound on "frame to wire": it adds DDS delivery and the
+subscriber's wake-up). Then it turns on 1 % corrupted frames and checks that exactly those are lost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import bisect
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fingertip_sensors.calibration import load_calibration, shipped_calibration
+from fingertip_sensors.codec import make_encoder
+from fingertip_sensors.emulator import Emulator, Faults, PtyLink, SentFrame
+from fingertip_sensors.signal_source import IndexedRamp
+
+_SENSORS = {
+    "pd3": ("pd3_driver", "/fingertip/load_cell/wrench", "pd3.yaml", "dle"),
+    "micro_sensor": ("micro_sensor_driver", "/fingertip/micro_sensor/wrench", "micro_sensor.yaml", "hexline"),
+}
+_MODULUS = 20000
+
+
+def _executable(name: str) -> Path:
+    prefix = os.environ.get("AMENT_PREFIX_PATH", "").split(":")
+    for root in prefix:
+        candidate = Path(root) / "lib" / "fingertip_sensors" / name
+        if candidate.exists():
+            return candidate
+    raise SystemExit(f"{name} is not installed in AMENT_PREFIX_PATH; run scripts/setup and . scripts/env.sh")
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@dataclass
+class _Probe:
+    node: Any
+    received: list[tuple[int, float]]
+    diagnostics: dict[str, dict[str, str]]
+
+
+@contextmanager
+def _probe(topic: str) -> Iterator[_Probe]:
+    import rclpy  # noqa: PLC0415  # the rest of the module is importable without ROS
+    from diagnostic_msgs.msg import DiagnosticArray  # noqa: PLC0415
+    from geometry_msgs.msg import WrenchStamped  # noqa: PLC0415
+    from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
+    from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: PLC0415
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("driver_benchmark", context=context)
+    probe = _Probe(node, [], {})
+
+    def on_wrench(msg: Any) -> None:
+        probe.received.append((time.time_ns(), msg.wrench.torque.y))
+
+    def on_diagnostics(msg: Any) -> None:
+        for status in msg.status:
+            probe.diagnostics[status.name.split(":")[0]] = {kv.key: kv.value for kv in status.values}
+
+    qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(WrenchStamped, topic, on_wrench, qos)
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 50)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    try:
+        yield probe
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def _wait(condition: Any, what: str, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise SystemExit(f"benchmark: timed out waiting for {what}")
+        time.sleep(0.01)
+
+
+def _delays_ms(sent: list[SentFrame], received: list[tuple[int, float]], ramp: IndexedRamp) -> list[float]:
+    writes: dict[int, list[int]] = {}
+    for frame in sent:
+        if frame.delivered:
+            writes.setdefault(frame.sequence % _MODULUS, []).append(frame.written_ns)
+    delays = []
+    for t_received, value in received:
+        times = writes.get(ramp.index_of(value))
+        if not times:
+            continue
+        i = bisect.bisect_right(times, t_received) - 1
+        if i >= 0:
+            delays.append((t_received - times[i]) / 1e6)
+    return delays
+
+
+def _counter(probe: _Probe, node: str, key: str) -> int:
+    return int(probe.diagnostics.get(f"/{node}", {}).get(key, "0"))
+
+
+def _fresh_report(probe: _Probe, node: str) -> dict[str, str]:
+    probe.diagnostics.pop(f"/{node}", None)
+    _wait(lambda: f"/{node}" in probe.diagnostics, f"a diagnostics report of {node}")
+    return probe.diagnostics[f"/{node}"]
+
+
+def bench(sensor: str, duration_s: float, corrupt_s: float, rate_hz: float) -> None:
+    exe, topic, calibration_name, codec = _SENSORS[sensor]
+    calibration = load_calibration(shipped_calibration(calibration_name))
+    ramp = IndexedRamp(rate_hz, abs(calibration.matrix[-1][-1]), (-0.2, 1.5), _MODULUS)
+    with tempfile.TemporaryDirectory() as tmp, _probe(topic) as probe:
+        link = PtyLink(Path(tmp) / sensor)
+        link.plug()
+        capacity = int((duration_s + corrupt_s + 30) * rate_hz)
+        encoder = make_encoder(codec, calibration.layout)
+        emulator = Emulator(link, encoder, calibration, ramp, rate_hz=rate_hz, log_size=capacity)
+        log = open(Path(tmp) / "driver.log", "wb")  # noqa: SIM115  # closed after the process ends
+        args = ["--ros-args", "-p", f"port:={link.link_path}", "-p", f"sample_rate:={rate_hz}"]
+        driver = subprocess.Popen(
+            [str(_executable(exe)), *args, "-p", "diagnostics_period:=0.5"], stdout=log, stderr=log
+        )
+        try:
+            emulator.start()
+            _wait(lambda: len(probe.received) > 100, f"messages from {exe}")
+            time.sleep(1.0)  # let start-up transients pass before measuring
+            report = _fresh_report(probe, exe)
+            lost0 = int(report["lost_samples"])
+            bad0 = int(report["checksum_errors"]) + int(report["malformed_frames"])
+            sent0, received0 = len(emulator.log), len(probe.received)
+            cpu0, wall0 = _cpu_seconds(driver.pid), time.monotonic()
+            time.sleep(duration_s)
+            cpu1, wall1 = _cpu_seconds(driver.pid), time.monotonic()
+            sent1 = len(emulator.log)
+            time.sleep(0.5)
+            report = _fresh_report(probe, exe)
+            lost1 = int(report["lost_samples"])
+            window = list(emulator.log)[sent0:sent1]
+            # Only messages of the clean window: later ones would match older writes of the same index.
+            received = probe.received[received0 : received0 + len(window)]
+            delays = sorted(_delays_ms(window, received, ramp))
+            undelivered = sum(not f.delivered for f in window)
+            cpu_share = 100.0 * (cpu1 - cpu0) / (wall1 - wall0)
+            print(f"== {exe} ({codec}, {calibration.sensor})")
+            rate = len(window) / (wall1 - wall0)
+            print(f"  clean run: {wall1 - wall0:.1f} s, {len(window)} frames sent ({rate:.1f} Hz)")
+            print(
+                f"  driver read -> publish returned (driver's own figure): median "
+                f"{report.get('read_to_publish_ms_median', '?')} ms, "
+                f"p99 {report.get('read_to_publish_ms_p99', '?')} ms"
+            )
+            print(f"  frames refused by the pty (reader starved): {undelivered}")
+            print(f"  lost samples (driver counter): {lost1 - lost0}")
+            print(f"  driver process CPU: {cpu_share:.1f} % of one core")
+            if delays:
+                p99 = delays[int(0.99 * (len(delays) - 1))]
+                print(
+                    f"  frame last byte -> message in subscriber: median {statistics.median(delays):.3f} ms, "
+                    f"p99 {p99:.3f} ms, max {delays[-1]:.3f} ms over {len(delays)} messages"
+                )
+            if corrupt_s > 0:
+                corrupted0 = emulator.stats.corrupted
+                lost0, bad0 = lost1, int(report["checksum_errors"]) + int(report["malformed_frames"])
+                emulator.faults = Faults(corrupt_probability=0.01, seed=1)
+                time.sleep(corrupt_s)
+                emulator.faults = Faults()
+                corrupted = emulator.stats.corrupted - corrupted0
+                time.sleep(0.5)
+                report = _fresh_report(probe, exe)
+                lost = int(report["lost_samples"]) - lost0
+                bad = int(report["checksum_errors"]) + int(report["malformed_frames"]) - bad0
+                print(
+                    f"  1 % corruption for {corrupt_s:.0f} s: {corrupted} frames corrupted, "
+                    f"{bad} rejected by the decoder, {lost} samples lost "
+                    f"({'only those' if lost == corrupted else 'MISMATCH'})"
+                )
+        finally:
+            emulator.stop()
+            driver.terminate()
+            try:
+                driver.wait(10)
+            except subprocess.TimeoutExpired:
+                driver.kill()
+            log.close()
+            link.unplug()
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=60.0, help="clean run per driver [s]")
+    parser.add_argument("--corrupt-duration", type=float, default=20.0, help="1 %% corruption run [s]")
+    parser.add_argument("--rate", type=float, default=1000.0, help="sample rate [Hz]")
+    parser.add_argument(
+        "--sensor", choices=tuple(_SENSORS), action="append", help="default: both, one after the other"
+    )
+    options = parser.parse_args(argv)
+    if os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST" or not os.environ.get("ROS_DOMAIN_ID"):
+        sys.exit("benchmark: source scripts/env.sh first (DDS must stay on loopback, in a domain of its own)")
+    for sensor in options.sensor or list(_SENSORS):
+        bench(sensor, options.duration, options.corrupt_duration, options.rate)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,165 @@
+"""Binary framing with DLE byte stuffing and an XOR block check (Leptrino-style F/T sensors).
+
+Frame on the wire (all multi-byte fields little-endian, two's complement)::
+
+    DLE STX | LEN | CMD | SEQ(2) | STATUS | CH0(2) .. CHn-1(2) | [TEMP(2)] | DLE ETX | BCC
+
+``DLE``=0x10, ``STX``=0x02, ``ETX``=0x03. ``LEN`` counts the bytes from ``LEN`` through the last
+data byte before stuffing. ``CMD`` is 0x30 (a streamed sample). Every 0x10 between ``LEN`` and the
+last data byte is sent twice. ``BCC`` is the XOR of the unstuffed bytes from ``LEN`` through
+``ETX`` and is not stuffed.
+"""
+
+from __future__ import annotations
+
+import struct
+
+from fingertip_sensors.frame import CodecStats, FrameLayout, RawFrame
+
+DLE = 0x10
+STX = 0x02
+ETX = 0x03
+CMD_SAMPLE = 0x30
+_HEADER = 5  # LEN, CMD, SEQ(2), STATUS
+_COUNT_MIN = -(1 << 15)
+_COUNT_MAX = (1 << 15) - 1
+
+# Decoder states.
+_HUNT, _HUNT_DLE, _BODY, _BODY_DLE, _BCC = range(5)
+
+
+def _payload_length(layout: FrameLayout) -> int:
+    return _HEADER + 2 * (layout.channels + (1 if layout.with_temperature else 0))
+
+
+class DleEncoder:
+    """Builds DLE/STX frames for a layout (used by the emulator and by tests)."""
+
+    name = "dle"
+
+    def __init__(self, layout: FrameLayout) -> None:
+        self._layout = layout
+        self._length = _payload_length(layout)
+        self._fmt = "<BBHB" + "h" * ((self._length - _HEADER) // 2)
+
+    def encode(self, frame: RawFrame) -> bytes:
+        values = list(frame.counts)
+        if len(values) != self._layout.channels:
+            raise ValueError(f"frame has {len(values)} channels, layout wants {self._layout.channels}")
+        if self._layout.with_temperature:
+            if frame.temperature is None:
+                raise ValueError("layout carries a temperature but the frame has none")
+            values.append(frame.temperature)
+        for value in values:
+            if not _COUNT_MIN <= value <= _COUNT_MAX:
+                raise ValueError(f"count {value} does not fit int16 ({_COUNT_MIN}..{_COUNT_MAX})")
+        payload = struct.pack(
+            self._fmt, self._length, CMD_SAMPLE, frame.sequence % 65536, frame.status & 0xFF, *values
+        )
+        bcc = ETX
+        for byte in payload:
+            bcc ^= byte
+        stuffed = payload.replace(b"\x10", b"\x10\x10")
+        return b"\x10\x02" + stuffed + b"\x10\x03" + bytes((bcc,))
+
+
+class DleDecoder:
+    """Incremental DLE/STX parser: feed it any bytes, get back the good frames; it never raises."""
+
+    name = "dle"
+
+    def __init__(self, layout: FrameLayout) -> None:
+        self._layout = layout
+        self._length = _payload_length(layout)
+        self._fmt = "<BBHB" + "h" * ((self._length - _HEADER) // 2)
+        self._state = _HUNT
+        self._body = bytearray()
+        self._body_wire = 0  # bytes of the current frame as sent, for the discard count
+        self.stats = CodecStats()
+
+    def reset(self) -> None:
+        """Forget a partial frame (after the link was reopened)."""
+        self._state = _HUNT
+        self._body.clear()
+        self._body_wire = 0
+
+    def feed(self, data: bytes) -> list[RawFrame]:
+        frames: list[RawFrame] = []
+        stats = self.stats
+        body = self._body
+        state = self._state
+        limit = self._length
+        for byte in data:
+            if state == _BODY:
+                self._body_wire += 1
+                if byte == DLE:
+                    state = _BODY_DLE
+                else:
+                    body.append(byte)
+                    if len(body) > limit:
+                        stats.malformed += 1
+                        stats.discard(self._body_wire + 2)
+                        state = _HUNT
+            elif state == _BODY_DLE:
+                self._body_wire += 1
+                if byte == DLE:
+                    body.append(DLE)
+                    state = _BODY
+                    if len(body) > limit:
+                        stats.malformed += 1
+                        stats.discard(self._body_wire + 2)
+                        state = _HUNT
+                elif byte == ETX:
+                    state = _BCC
+                elif byte == STX:
+                    # A new frame began inside this one: the old one was cut short.
+                    stats.malformed += 1
+                    stats.discard(self._body_wire, lost_framing=False)
+                    body.clear()
+                    self._body_wire = 0
+                    state = _BODY
+                else:
+                    stats.malformed += 1
+                    stats.discard(self._body_wire + 2)
+                    state = _HUNT
+            elif state == _BCC:
+                frame = self._finish(byte)
+                if frame is not None:
+                    frames.append(frame)
+                state = _HUNT
+            elif state == _HUNT:
+                if byte == DLE:
+                    state = _HUNT_DLE
+                else:
+                    stats.discard(1)
+            elif byte == STX:  # _HUNT_DLE from here on
+                body.clear()
+                self._body_wire = 0
+                state = _BODY
+            elif byte == DLE:
+                stats.discard(1)
+            else:
+                stats.discard(2)
+                state = _HUNT
+        self._state = state
+        return frames
+
+    def _finish(self, bcc: int) -> RawFrame | None:
+        body = self._body
+        stats = self.stats
+        wire = self._body_wire + 3
+        check = ETX
+        for byte in body:
+            check ^= byte
+        if len(body) != self._length or body[0] != self._length or body[1] != CMD_SAMPLE:
+            stats.malformed += 1
+            stats.discard(wire, lost_framing=False)
+            return None
+        if check != bcc:
+            stats.checksum_errors += 1
+            stats.discard(wire, lost_framing=False)
+            return None
+        _, _, sequence, status, *values = struct.unpack(self._fmt, body)
+        temperature = values.pop() if self._layout.with_temperature else None
+        stats.good_frame()
+        return RawFrame(sequence, tuple(values), temperature, status)

@@ -1,0 +1,304 @@
+"""The ROS side of a sensor driver: parameters, the wrench publisher, tare services, diagnostics.
+
+The reading, decoding, stamping and calibration live in the pure-Python ``SensorDriver``; this
+module wires it to ROS. Samples are published from the driver's reader thread (rclpy publishers
+are thread-safe), so no executor hop sits between a frame's last byte and the wire.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from fingertip_sensors.calibration import Calibration, CalibrationError, load_calibration, shipped_calibration
+from fingertip_sensors.codec import CODEC_NAMES, check_fits, make_decoder
+from fingertip_sensors.driver import DriverStats, LinkState, Sample, SensorDriver
+from fingertip_sensors.node_parameters import ParameterSet, ParameterSpec
+from fingertip_sensors.transport import SerialTransport, Transport, UdpTransport
+
+# REP 2003: sensor drivers publish reliable; consumers pick sensor-data (best effort) QoS.
+WRENCH_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+
+@dataclass(frozen=True)
+class SensorProfile:
+    """What differs between the two drivers: names and defaults."""
+
+    node_name: str
+    topic: str
+    calibration: str
+    codec: str
+    port: str
+    baud_rate: int
+    frame_id: str
+    sample_rate: float
+
+
+MICRO_SENSOR = SensorProfile(
+    node_name="micro_sensor_driver",
+    topic="fingertip/micro_sensor/wrench",
+    calibration="micro_sensor.yaml",
+    codec="hexline",
+    port="/dev/ttyACM0",
+    baud_rate=921600,
+    frame_id="micro_sensor",
+    sample_rate=1000.0,
+)
+PD3 = SensorProfile(
+    node_name="pd3_driver",
+    topic="fingertip/load_cell/wrench",
+    calibration="pd3.yaml",
+    codec="dle",
+    port="/dev/ttyUSB0",
+    baud_rate=460800,
+    frame_id="load_cell",
+    sample_rate=1000.0,
+)
+
+
+def _non_empty(value: Any) -> str | None:
+    return None if isinstance(value, str) and value.strip() else "a non-empty string"
+
+
+def _specs(profile: SensorProfile) -> list[ParameterSpec]:
+    return [
+        ParameterSpec("transport", "serial", "Byte link to the sensor", choices=("serial", "udp")),
+        ParameterSpec("port", profile.port, "Serial device path (transport serial)", check=_non_empty),
+        ParameterSpec("baud_rate", profile.baud_rate, "Serial line rate [Bd] (8N1)", low=50, high=12_000_000),
+        ParameterSpec(
+            "udp_host", "127.0.0.1", "Local address to receive on (transport udp)", check=_non_empty
+        ),
+        ParameterSpec("udp_port", 47000, "Local UDP port to receive on (transport udp)", low=1, high=65535),
+        ParameterSpec("codec", profile.codec, "Frame protocol on the link (see README)", choices=CODEC_NAMES),
+        ParameterSpec(
+            "calibration_file",
+            shipped_calibration(profile.calibration),
+            "Calibration YAML: counts to SI (format in README)",
+            check=_non_empty,
+        ),
+        ParameterSpec(
+            "frame_id", profile.frame_id, "frame_id of the published wrench", False, check=_non_empty
+        ),
+        ParameterSpec("sample_rate", profile.sample_rate, "Device sample rate [Hz]", low=1.0, high=100_000.0),
+        ParameterSpec(
+            "time_source",
+            "device_counter",
+            "Stamp from the device's sample counter anchored to the ROS clock, or the host receive time",
+            choices=("device_counter", "host_receive"),
+        ),
+        ParameterSpec("read_timeout", 0.05, "Longest blocking read [s]", low=0.001, high=1.0),
+        ParameterSpec(
+            "silence_timeout", 0.5, "No valid frame for this long means silent [s]", low=0.01, high=60.0
+        ),
+        ParameterSpec("reconnect_backoff_initial", 0.1, "First reconnect delay [s]", low=0.001, high=10.0),
+        ParameterSpec("reconnect_backoff_max", 2.0, "Longest reconnect delay [s]", low=0.01, high=60.0),
+        ParameterSpec("tare_samples", 100, "Samples averaged by ~/tare [1]", False, low=1, high=100_000),
+        ParameterSpec("tare_on_start", False, "Tare once the first samples arrive"),
+        ParameterSpec("diagnostics_period", 1.0, "Period of /diagnostics reports [s]", low=0.1, high=60.0),
+    ]
+
+
+def _set_field(msg: WrenchStamped, name: str, value: float) -> None:
+    vector, axis = name.split(".")
+    setattr(getattr(msg.wrench, vector), axis, value)
+
+
+class DriverNode(Node):
+    """A sensor driver node; ``profile`` picks the sensor's names and defaults."""
+
+    def __init__(self, profile: SensorProfile, **kwargs: Any) -> None:
+        super().__init__(profile.node_name, **kwargs)
+        self.params = ParameterSet(self, _specs(profile))
+        p = self.params
+        if p["reconnect_backoff_initial"] > p["reconnect_backoff_max"]:
+            raise ValueError(
+                f"parameter reconnect_backoff_initial={p['reconnect_backoff_initial']} exceeds "
+                f"reconnect_backoff_max={p['reconnect_backoff_max']}; allowed is initial <= max"
+            )
+        self.calibration: Calibration = load_calibration(p["calibration_file"])
+        try:
+            check_fits(p["codec"], self.calibration.adc_range)
+        except ValueError as error:
+            raise ValueError(f"parameter codec={p['codec']!r}: {error}") from error
+        self._fields: Sequence[str] = self.calibration.outputs
+        self._publisher = self.create_publisher(WrenchStamped, profile.topic, WRENCH_QOS)
+        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        services = MutuallyExclusiveCallbackGroup()
+        self.create_service(Trigger, "~/tare", self._tare, callback_group=services)
+        self.create_service(Trigger, "~/reset_tare", self._reset_tare, callback_group=services)
+        transport: Transport
+        if p["transport"] == "udp":
+            transport = UdpTransport(p["udp_host"], p["udp_port"], p["read_timeout"])
+            self._hardware_id = f"udp:{p['udp_host']}:{p['udp_port']}"
+        else:
+            transport = SerialTransport(p["port"], p["baud_rate"], p["read_timeout"])
+            self._hardware_id = p["port"]
+        self._ros_clock = self.get_clock()
+        self.driver = SensorDriver(
+            transport,
+            make_decoder(p["codec"], self.calibration.layout),
+            self.calibration,
+            self._now_ns,
+            self._publish,
+            rate_hz=p["sample_rate"],
+            use_counter=p["time_source"] == "device_counter",
+            silence_timeout_s=p["silence_timeout"],
+            backoff_initial_s=p["reconnect_backoff_initial"],
+            backoff_max_s=p["reconnect_backoff_max"],
+            on_state=self._on_state,
+        )
+        self._last_stats: DriverStats = self.driver.stats()
+        self._report_stats = self._last_stats
+        self._last_temperature: float | None = None
+        self._last_saturated = False
+        self.create_timer(p["diagnostics_period"], self._report)
+        if p["tare_on_start"]:
+            self.driver.tare.start(p["tare_samples"])
+        self.get_logger().info(
+            f"{self.calibration.sensor}: {transport.description}, codec {p['codec']}, calibration "
+            f"{self.calibration.source}, publishing {self._publisher.topic_name}"
+        )
+        self.driver.start()
+
+    def _now_ns(self) -> int:
+        return int(self._ros_clock.now().nanoseconds)
+
+    def _publish(self, sample: Sample) -> None:
+        if not self.context.ok():
+            return  # shutting down: the reader thread outlives the context by a read timeout
+        msg = WrenchStamped()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(sample.stamp_ns, 1_000_000_000)
+        msg.header.frame_id = self.params.values["frame_id"]
+        # The 3-axis sensors leave three of the six wrench axes unmeasured: NaN, never 0.
+        wrench = msg.wrench
+        wrench.force.x = wrench.force.y = wrench.force.z = math.nan
+        wrench.torque.x = wrench.torque.y = wrench.torque.z = math.nan
+        for name, value in zip(self._fields, sample.values, strict=True):
+            _set_field(msg, name, value)
+        self._publisher.publish(msg)
+        self._last_temperature = sample.temperature_c
+        self._last_saturated = sample.saturated
+
+    def _on_state(self, state: LinkState, reason: str) -> None:
+        logger = self.get_logger()
+        if state is LinkState.CONNECTED:
+            logger.info(f"link {state.value}: {reason}")
+        elif state is not LinkState.STOPPED:
+            # Throttled: a retry loop while unplugged would otherwise flood the log.
+            logger.warning(f"link {state.value}: {reason}; retrying", throttle_duration_sec=5.0)
+
+    def _tare(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        samples = int(self.params["tare_samples"])
+        if self.driver.stats().state is not LinkState.CONNECTED:
+            response.success = False
+            response.message = f"not taring: the link is {self.driver.stats().state.value}"
+            return response
+        self.driver.tare.start(samples)
+        timeout = 2.0 * samples / self.params["sample_rate"] + 1.0
+        if not self.driver.tare.wait(timeout):
+            self.driver.tare.cancel()
+            response.success = False
+            response.message = (
+                f"tare of {samples} samples did not finish within {timeout:.2f} s; bias unchanged"
+            )
+            return response
+        bias = ", ".join(f"{n}={b:.6g}" for n, b in zip(self._fields, self.driver.tare.bias, strict=True))
+        response.success = True
+        response.message = f"tared over {samples} samples: bias {bias} (SI)"
+        return response
+
+    def _reset_tare(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.driver.tare.reset()
+        response.success = True
+        response.message = "tare bias cleared"
+        return response
+
+    def _report(self) -> None:
+        stats = self.driver.stats()
+        previous, self._report_stats = self._report_stats, stats
+        status = DiagnosticStatus()
+        status.name = f"{self.get_fully_qualified_name()}: {self.calibration.sensor}"
+        status.hardware_id = self._hardware_id
+        new_lost = stats.lost_samples - previous.lost_samples
+        new_bad = (stats.checksum_errors + stats.malformed_frames) - (
+            previous.checksum_errors + previous.malformed_frames
+        )
+        new_saturated = stats.saturated_samples - previous.saturated_samples
+        if stats.state is not LinkState.CONNECTED:
+            status.level = DiagnosticStatus.ERROR
+            status.message = f"{stats.state.value}: {stats.last_error}"
+        elif new_lost or new_bad or new_saturated:
+            status.level = DiagnosticStatus.WARN
+            status.message = (
+                f"{new_lost} lost, {new_bad} bad frames, {new_saturated} saturated samples since last report"
+            )
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = "streaming"
+        values = {
+            "connection": stats.state.value,
+            "rate_hz": f"{stats.rate_since(previous):.1f}",
+            "samples": str(stats.samples),
+            "lost_samples": str(stats.lost_samples),
+            "checksum_errors": str(stats.checksum_errors),
+            "malformed_frames": str(stats.malformed_frames),
+            "resyncs": str(stats.resyncs),
+            "bytes_discarded": str(stats.bytes_discarded),
+            "saturated_samples": str(stats.saturated_samples),
+            "saturated_now": str(self._last_saturated),
+            "connects": str(stats.connects),
+            "counter_jumps": str(stats.counter_jumps),
+            "tare_bias": ", ".join(f"{b:.6g}" for b in self.driver.tare.bias),
+            "last_error": stats.last_error,
+        }
+        handling = sorted(self.driver.handling_ns)
+        if handling:
+            values["read_to_publish_ms_median"] = f"{handling[len(handling) // 2] / 1e6:.3f}"
+            values["read_to_publish_ms_p99"] = f"{handling[int(0.99 * (len(handling) - 1))] / 1e6:.3f}"
+        if self._last_temperature is not None:
+            values["temperature_c"] = f"{self._last_temperature:.2f}"
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        array = DiagnosticArray()
+        array.header.stamp = self._ros_clock.now().to_msg()
+        array.status = [status]
+        self._diagnostics.publish(array)
+
+    def destroy_node(self) -> None:
+        # Also reached when the constructor failed before the driver existed.
+        driver = getattr(self, "driver", None)
+        if driver is not None:
+            driver.stop()
+        super().destroy_node()
+
+
+def run(profile: SensorProfile, args: list[str] | None = None) -> int:
+    """Entry point shared by the driver executables; returns the process exit status."""
+    rclpy.init(args=args)
+    try:
+        node = DriverNode(profile)
+    except (CalibrationError, ValueError, rclpy.exceptions.InvalidParameterValueException) as error:
+        print(f"{profile.node_name}: cannot start: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = MultiThreadedExecutor(num_threads=2)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,129 @@
+"""``sensor_emulator``: a stand-in for either sensor, writing its real frames to a pty or UDP.
+
+Parameters pick the sensor (its calibration and default codec), the link, the source (the
+analytic stick-slip waveform or a recorded bag) and the fault knobs; ``plugged`` and ``silent``
+can be changed at run time to unplug the device or make it fall silent.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from fingertip_sensors.calibration import CalibrationError, load_calibration, shipped_calibration
+from fingertip_sensors.codec import CODEC_NAMES, check_fits, make_encoder
+from fingertip_sensors.emulator import Emulator, Faults, Link, PtyLink, UdpLink
+from fingertip_sensors.node_parameters import ParameterSet, ParameterSpec
+from fingertip_sensors.signal_source import RecordedWrench, Source, StickSlipWaveform
+
+_SENSORS = {"pd3": ("pd3.yaml", "dle"), "micro_sensor": ("micro_sensor.yaml", "hexline")}
+_FAULTS = ("noise_counts", "drop_byte_probability", "corrupt_probability")
+
+
+def _specs() -> list[ParameterSpec]:
+    return [
+        ParameterSpec("sensor", "pd3", "Which sensor to emulate", choices=tuple(_SENSORS)),
+        ParameterSpec(
+            "codec", "", "Frame protocol; empty: the sensor's shipped one", choices=("", *CODEC_NAMES)
+        ),
+        ParameterSpec("calibration_file", "", "Calibration YAML; empty: the sensor's shipped one"),
+        ParameterSpec("link", "pty", "Where frames go", choices=("pty", "udp")),
+        ParameterSpec("link_path", "/tmp/fingertip_sensor", "Symlink to the pty's device (link pty)"),
+        ParameterSpec("udp_host", "127.0.0.1", "Destination address (link udp)"),
+        ParameterSpec("udp_port", 47000, "Destination port (link udp)", low=1, high=65535),
+        ParameterSpec("sample_rate", 1000.0, "Frames per second [Hz]", low=1.0, high=20_000.0),
+        ParameterSpec("source", "waveform", "What is measured", choices=("waveform", "bag")),
+        ParameterSpec("bag_path", "", "rosbag2 bag to replay values from (source bag)"),
+        ParameterSpec("bag_topic", "", "WrenchStamped topic in the bag (source bag)"),
+        ParameterSpec("celsius", 25.0, "Sensor temperature reported [degC]", low=-40.0, high=125.0),
+        ParameterSpec("noise_counts", 0.0, "Gaussian noise std dev [A/D counts]", False, low=0.0, high=1e6),
+        ParameterSpec("drop_byte_probability", 0.0, "Chance per frame of losing a byte [1]", False, 0.0, 1.0),
+        ParameterSpec("corrupt_probability", 0.0, "Chance per frame of a changed byte [1]", False, 0.0, 1.0),
+        ParameterSpec("seed", 0, "Random seed of the fault knobs", low=0, high=2**31 - 1),
+        ParameterSpec("plugged", True, "False unplugs the device (the pty disappears)", False),
+        ParameterSpec("silent", False, "True: plugged but sending nothing", False),
+    ]
+
+
+class EmulatorNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("sensor_emulator", **kwargs)
+        self.params = ParameterSet(self, _specs())
+        p = self.params
+        calibration_name, default_codec = _SENSORS[p["sensor"]]
+        calibration = load_calibration(p["calibration_file"] or shipped_calibration(calibration_name))
+        codec = p["codec"] or default_codec
+        check_fits(codec, calibration.adc_range)
+        source: Source
+        if p["source"] == "bag":
+            if not p["bag_path"] or not p["bag_topic"]:
+                raise ValueError("parameters bag_path and bag_topic must both be set for source bag")
+            source = RecordedWrench(p["bag_path"], p["bag_topic"], calibration.outputs)
+        else:
+            source = StickSlipWaveform(centre=p["sensor"] == "micro_sensor")
+        link: Link = PtyLink(p["link_path"]) if p["link"] == "pty" else UdpLink(p["udp_host"], p["udp_port"])
+        self.emulator = Emulator(
+            link,
+            make_encoder(codec, calibration.layout),
+            calibration,
+            source,
+            rate_hz=p["sample_rate"],
+            faults=self._faults(),
+            celsius=p["celsius"] if calibration.temperature is not None else None,
+        )
+        if p["plugged"]:
+            link.plug()
+        self.emulator.paused = p["silent"]
+        self.params.on_change = self._changed
+        self.emulator.start()
+        self.get_logger().info(f"emulating {calibration.sensor} with codec {codec} on {link.description}")
+
+    def _faults(self) -> Faults:
+        p = self.params
+        return Faults(*(float(p[name]) for name in _FAULTS), seed=int(p["seed"]))
+
+    def _changed(self, name: str, value: Any) -> None:
+        if name in _FAULTS:
+            self.emulator.faults = self._faults()
+        elif name == "plugged":
+            if value:
+                self.emulator.link.plug()
+            else:
+                self.emulator.link.unplug()
+            self.get_logger().info("plugged in" if value else "unplugged")
+        elif name == "silent":
+            self.emulator.paused = bool(value)
+
+    def destroy_node(self) -> None:
+        emulator = getattr(self, "emulator", None)
+        if emulator is not None:
+            emulator.stop()
+            emulator.link.unplug()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    try:
+        node = EmulatorNode()
+    except (CalibrationError, ValueError, OSError, rclpy.exceptions.InvalidParameterValueException) as error:
+        print(f"sensor_emulator: cannot start: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(2)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,157 @@
+"""ASCII-hex line protocol with an NMEA-0183 style XOR checksum (MEMS 3-axis tactile chips).
+
+One sample per line, fixed width, upper- or lower-case hex::
+
+    $SSSS,XXXXXX,YYYYYY,ZZZZZZ[,TTTT]*CC\\r\\n
+
+``SSSS``: 16-bit sample counter. Each channel: 24-bit two's complement in 6 hex digits (one per
+channel, as many as the layout has). ``TTTT``: 16-bit two's complement temperature, only when the
+layout carries one. ``CC``: XOR of every character strictly between ``$`` and ``*``, 2 hex digits.
+"""
+
+from __future__ import annotations
+
+from fingertip_sensors.frame import CodecStats, FrameLayout, RawFrame
+
+_COUNT_BITS = 24
+_COUNT_MIN = -(1 << (_COUNT_BITS - 1))
+_COUNT_MAX = (1 << (_COUNT_BITS - 1)) - 1
+_TEMP_MIN = -(1 << 15)
+_TEMP_MAX = (1 << 15) - 1
+_HEX = frozenset(b"0123456789abcdefABCDEF")
+_START = 0x24  # '$'
+_END = 0x0A  # '\n'
+
+
+def _line_length(layout: FrameLayout) -> int:
+    """Characters from '$' through '\\n'."""
+    body = 4 + 7 * layout.channels + (5 if layout.with_temperature else 0)
+    return 1 + body + 3 + 2
+
+
+def _checksum(body: bytes) -> int:
+    check = 0
+    for byte in body:
+        check ^= byte
+    return check
+
+
+def _signed(text: bytes, bits: int) -> int:
+    value = int(text, 16)
+    return value - (1 << bits) if value >= 1 << (bits - 1) else value
+
+
+class HexLineEncoder:
+    """Formats samples as checksummed ASCII-hex lines."""
+
+    name = "hexline"
+
+    def __init__(self, layout: FrameLayout) -> None:
+        self._layout = layout
+
+    def encode(self, frame: RawFrame) -> bytes:
+        if len(frame.counts) != self._layout.channels:
+            raise ValueError(f"frame has {len(frame.counts)} channels, layout wants {self._layout.channels}")
+        fields = [f"{frame.sequence % 65536:04X}"]
+        for value in frame.counts:
+            if not _COUNT_MIN <= value <= _COUNT_MAX:
+                raise ValueError(f"count {value} does not fit int24 ({_COUNT_MIN}..{_COUNT_MAX})")
+            fields.append(f"{value & 0xFFFFFF:06X}")
+        if self._layout.with_temperature:
+            if frame.temperature is None:
+                raise ValueError("layout carries a temperature but the frame has none")
+            if not _TEMP_MIN <= frame.temperature <= _TEMP_MAX:
+                raise ValueError(f"temperature {frame.temperature} does not fit int16")
+            fields.append(f"{frame.temperature & 0xFFFF:04X}")
+        body = ",".join(fields).encode("ascii")
+        return b"$" + body + f"*{_checksum(body):02X}\r\n".encode("ascii")
+
+
+class HexLineDecoder:
+    """Incremental line parser; never raises on any input."""
+
+    name = "hexline"
+
+    def __init__(self, layout: FrameLayout) -> None:
+        self._layout = layout
+        self._length = _line_length(layout)
+        self._line = bytearray()
+        self._in_line = False
+        self.stats = CodecStats()
+
+    def reset(self) -> None:
+        self._line.clear()
+        self._in_line = False
+
+    def feed(self, data: bytes) -> list[RawFrame]:
+        frames: list[RawFrame] = []
+        stats = self.stats
+        line = self._line
+        view = memoryview(data)
+        pos = 0
+        size = len(data)
+        while pos < size:
+            if not self._in_line:
+                start = data.find(b"$", pos)
+                if start < 0:
+                    stats.discard(size - pos)
+                    break
+                stats.discard(start - pos)
+                line.clear()
+                line.append(_START)
+                self._in_line = True
+                pos = start + 1
+                continue
+            # Inside a line: take bytes up to the next newline or the next '$', whichever first.
+            end = data.find(b"\n", pos)
+            restart = data.find(b"$", pos, end if end >= 0 else size)
+            if restart >= 0:
+                line.extend(view[pos:restart])
+                stats.malformed += 1
+                stats.discard(len(line), lost_framing=False)
+                self._in_line = False
+                pos = restart
+                continue
+            if end < 0:
+                line.extend(view[pos:])
+                if len(line) > self._length:
+                    stats.malformed += 1
+                    stats.discard(len(line))
+                    self._in_line = False
+                break
+            line.extend(view[pos : end + 1])
+            pos = end + 1
+            self._in_line = False
+            frame = self._parse(bytes(line))
+            if frame is not None:
+                frames.append(frame)
+        return frames
+
+    def _parse(self, line: bytes) -> RawFrame | None:
+        stats = self.stats
+        layout = self._layout
+        if len(line) != self._length or line[-5] != 0x2A or line[-2:] != b"\r\n":  # '*'
+            stats.malformed += 1
+            stats.discard(len(line), lost_framing=False)
+            return None
+        body = line[1:-5]
+        check = line[-4:-2]
+        fields = body.split(b",")
+        widths = [4] + [6] * layout.channels + ([4] if layout.with_temperature else [])
+        if (
+            len(fields) != len(widths)
+            or any(len(f) != w for f, w in zip(fields, widths, strict=True))
+            or not all(c in _HEX for c in body if c != 0x2C)
+            or not all(c in _HEX for c in check)
+        ):
+            stats.malformed += 1
+            stats.discard(len(line), lost_framing=False)
+            return None
+        if int(check, 16) != _checksum(body):
+            stats.checksum_errors += 1
+            stats.discard(len(line), lost_framing=False)
+            return None
+        counts = tuple(_signed(f, _COUNT_BITS) for f in fields[1 : 1 + layout.channels])
+        temperature = _signed(fields[-1], 16) if layout.with_temperature else None
+        stats.good_frame()
+        return RawFrame(int(fields[0], 16), counts, temperature)

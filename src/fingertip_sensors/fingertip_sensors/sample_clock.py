@@ -1,0 +1,84 @@
+"""Time stamps from a device's sample counter, anchored to the host clock; lost-sample counting.
+
+A sample's stamp is ``n / rate + offset`` where ``n`` is the unwrapped counter. ``offset`` is a
+lower envelope of ``receive_time - n / rate``: a sample cannot have been taken after it arrived,
+so the smallest offset seen is the best anchor, and it may rise by at most ``drift_allowance``
+seconds per second so that a device crystal slower than nominal is still followed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+_NS = 1_000_000_000
+
+
+@dataclass(frozen=True, slots=True)
+class Stamp:
+    stamp_ns: int
+    lost: int
+    """Samples the counter says went missing just before this one."""
+    reanchored: bool
+    """True when this sample started a new time anchor (first sample, or counter discontinuity)."""
+
+
+class SampleClock:
+    """Turns (counter, receive time) into (stamp, lost count)."""
+
+    def __init__(
+        self,
+        rate_hz: float,
+        counter_modulus: int = 1 << 16,
+        use_counter: bool = True,
+        drift_allowance: float = 1e-3,
+        burst_slack_s: float = 0.05,
+    ) -> None:
+        if not rate_hz > 0:
+            raise ValueError(f"rate_hz={rate_hz} must be positive")
+        self._period_ns = _NS / rate_hz
+        self._rate = rate_hz
+        self._modulus = counter_modulus
+        self._use_counter = use_counter
+        self._drift = drift_allowance
+        self._slack = burst_slack_s
+        self.counter_jumps = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the anchor (the link was reopened or the device restarted)."""
+        self._last_seq: int | None = None
+        self._n = 0
+        self._offset_ns = 0.0
+        self._last_receive_ns = 0
+        self._last_stamp_ns = -1
+
+    def stamp(self, sequence: int, receive_ns: int) -> Stamp:
+        last = self._last_seq
+        self._last_seq = sequence
+        if last is None:
+            return self._anchor(receive_ns)
+        delta = (sequence - last) % self._modulus
+        elapsed_s = max(0, receive_ns - self._last_receive_ns) / _NS
+        plausible = elapsed_s * self._rate + self._slack * self._rate + 16
+        if delta == 0 or delta > self._modulus // 2 or delta > plausible:
+            # Duplicate, backwards or impossible jump: the device restarted its counter.
+            self.counter_jumps += 1
+            return self._anchor(receive_ns)
+        self._n += delta
+        nominal = self._n * self._period_ns
+        candidate = receive_ns - nominal
+        allowed = self._offset_ns + self._drift * (receive_ns - self._last_receive_ns)
+        self._offset_ns = min(allowed, candidate)
+        self._last_receive_ns = receive_ns
+        stamp = int(nominal + self._offset_ns) if self._use_counter else receive_ns
+        stamp = max(stamp, self._last_stamp_ns + 1)
+        self._last_stamp_ns = stamp
+        return Stamp(stamp, delta - 1, False)
+
+    def _anchor(self, receive_ns: int) -> Stamp:
+        self._n = 0
+        self._offset_ns = float(receive_ns)
+        self._last_receive_ns = receive_ns
+        stamp = max(receive_ns, self._last_stamp_ns + 1)
+        self._last_stamp_ns = stamp
+        return Stamp(stamp, 0, True)

@@ -1,0 +1,82 @@
+"""Tare: average a number of calibrated samples and subtract that bias from later ones."""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Sequence
+
+
+class Tare:
+    """Thread-safe tare state for one sensor's outputs.
+
+    ``start(n)`` begins averaging the next ``n`` samples passed to ``add``; when the n-th arrives
+    the mean becomes the new bias and ``wait`` returns. Samples whose value is NaN on an output do
+    not count towards that output's mean.
+    """
+
+    def __init__(self, outputs: int) -> None:
+        self._outputs = outputs
+        self._bias: tuple[float, ...] = (0.0,) * outputs
+        self._lock = threading.Lock()
+        self._done = threading.Event()
+        self._done.set()
+        self._target = 0
+        self._seen = 0
+        self._sums = [0.0] * outputs
+        self._counts = [0] * outputs
+
+    @property
+    def bias(self) -> tuple[float, ...]:
+        return self._bias
+
+    @property
+    def collecting(self) -> bool:
+        return not self._done.is_set()
+
+    def start(self, samples: int) -> None:
+        if samples < 1:
+            raise ValueError(f"tare samples={samples} must be at least 1")
+        with self._lock:
+            self._target = samples
+            self._seen = 0
+            self._sums = [0.0] * self._outputs
+            self._counts = [0] * self._outputs
+            self._done.clear()
+
+    def add(self, values: Sequence[float]) -> bool:
+        """Feed one raw (untared) sample; True when this sample completed a tare."""
+        if self._done.is_set():
+            return False
+        with self._lock:
+            if self._done.is_set():
+                return False
+            for i, v in enumerate(values):
+                if not math.isnan(v):
+                    self._sums[i] += v
+                    self._counts[i] += 1
+            self._seen += 1
+            if self._seen < self._target:
+                return False
+            self._bias = tuple(s / c if c else 0.0 for s, c in zip(self._sums, self._counts, strict=True))
+            self._done.set()
+            return True
+
+    def wait(self, timeout: float) -> bool:
+        """Block until a running tare has finished; False on timeout."""
+        return self._done.wait(timeout)
+
+    def cancel(self) -> None:
+        """Abandon a running tare; the bias stays as it was."""
+        with self._lock:
+            self._done.set()
+
+    def reset(self) -> None:
+        """Drop the bias (and any tare in progress)."""
+        with self._lock:
+            self._bias = (0.0,) * self._outputs
+            self._done.set()
+
+    def apply(self, values: Sequence[float]) -> tuple[float, ...]:
+        bias = self._bias
+        return tuple(v - b for v, b in zip(values, bias, strict=True))

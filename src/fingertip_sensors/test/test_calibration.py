@@ -1,0 +1,123 @@
+"""Calibration maths and calibration-file validation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fingertip_sensors.calibration import CalibrationError, calibration_from_dict, load_calibration
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+
+
+def _doc(**changes: Any) -> dict[str, Any]:
+    doc: dict[str, Any] = {
+        "sensor": "test",
+        "channels": 2,
+        "outputs": ["force.x", "force.z"],
+        "scale": [0.5, 2.0],
+        "offset": [10, -4],
+        "rated": [100.0, 100.0],
+        "adc_range": [-1000, 1000],
+    }
+    doc.update(changes)
+    return {k: v for k, v in doc.items() if v is not None}
+
+
+def test_scale_and_offset() -> None:
+    cal = calibration_from_dict(_doc())
+    assert cal.to_si([10, -4]) == (0.0, 0.0)
+    assert cal.to_si([12, 0]) == (1.0, 8.0)
+
+
+def test_full_matrix_with_cross_talk() -> None:
+    cal = calibration_from_dict(_doc(scale=None, matrix=[[1.0, 0.5], [0.0, 2.0]], offset=[0, 0]))
+    assert cal.to_si([2, 4]) == (4.0, 8.0)
+    counts, _ = cal.to_counts([4.0, 8.0])
+    assert counts == (2, 4)
+
+
+def test_temperature_compensation_inverts() -> None:
+    temperature = {
+        "scale": 0.01,
+        "offset": 0.0,
+        "reference": 25.0,
+        "zero_drift": [0.1, 0.0],
+        "span_drift": [0.01, 0.0],
+    }
+    cal = calibration_from_dict(_doc(offset=[0, 0], scale=[0.001, 0.001], temperature=temperature))
+    counts, t_counts = cal.to_counts([0.2, 0.3], celsius=35.0)
+    assert t_counts == 3500
+    assert cal.celsius(t_counts) == pytest.approx(35.0)
+    # At 35 degC the raw reading is (0.2 * 1.1 + 0.1 * 10) = 1.22 N: clipped by the A/D at 1000 counts.
+    assert counts == (1000, 300)
+    counts, t_counts = cal.to_counts([0.1, 0.3], celsius=30.0)
+    assert counts == (605, 300)  # 0.1 * 1.05 + 0.1 * 5 = 0.605 N
+    si = cal.to_si(counts, t_counts)
+    assert si == pytest.approx((0.1, 0.3), abs=1e-3)
+    # Without the temperature reading the same counts would read uncompensated.
+    assert cal.to_si(counts)[0] == pytest.approx(0.605)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    values=st.lists(st.floats(-9.0, 9.0), min_size=3, max_size=3),
+    celsius=st.floats(-10.0, 60.0),
+)
+def test_shipped_calibrations_round_trip_within_quantisation(values: list[float], celsius: float) -> None:
+    for name in ("pd3", "micro_sensor"):
+        cal = load_calibration(CONFIG / f"{name}.yaml")
+        scaled = [v * r / 10.0 for v, r in zip(values, cal.rated, strict=True)]
+        counts, t_counts = cal.to_counts(scaled, celsius)
+        back = cal.to_si(counts, t_counts)
+        # Temperature quantisation (1/256 degC) adds a small drift error to the count quantisation.
+        tolerance = [2 * q + 1e-4 * abs(v) + 1e-6 for q, v in zip(cal.quantum(), scaled, strict=True)]
+        for want, got, tol in zip(scaled, back, tolerance, strict=True):
+            assert abs(want - got) <= tol
+
+
+def test_saturation_by_rated_range_and_by_adc_clipping() -> None:
+    cal = calibration_from_dict(_doc(rated=[1.0, 100.0]))
+    assert not cal.saturated([11, 0], cal.to_si([11, 0]))
+    assert cal.saturated([20, 0], cal.to_si([20, 0]))  # 5 N > 1 N rated
+    assert cal.saturated([10, 1000], cal.to_si([10, 1000]))  # A/D clipped
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"outputs": ["force.q", "force.z"]}, "outputs"),
+        ({"scale": [1.0]}, "scale"),
+        ({"scale": None}, "exactly one of 'matrix' or 'scale'"),
+        ({"matrix": [[1.0, 0.0], [0.0, 1.0]]}, "exactly one of"),
+        ({"scale": None, "matrix": [[1.0, 0.0]]}, "matrix: must be 2 rows"),
+        ({"rated": [1.0, -1.0]}, "rated"),
+        ({"adc_range": [5, 5]}, "adc_range"),
+        ({"channels": 3}, "channels"),
+        ({"offset": "zero"}, "offset"),
+        ({"temperature": {"scale": 0.0, "zero_drift": [0, 0], "span_drift": [0, 0]}}, "temperature.scale"),
+        ({"temperature": {"scale": 1.0, "zero_drift": [0], "span_drift": [0, 0]}}, "temperature.zero_drift"),
+    ],
+)
+def test_bad_calibration_names_key(changes: dict[str, Any], message: str) -> None:
+    with pytest.raises(CalibrationError, match=message):
+        calibration_from_dict(_doc(**changes), "bad.yaml")
+
+
+def test_unreadable_file_is_named(tmp_path: Path) -> None:
+    with pytest.raises(CalibrationError, match=r"missing\.yaml"):
+        load_calibration(tmp_path / "missing.yaml")
+    (tmp_path / "list.yaml").write_text("- 1\n")
+    with pytest.raises(CalibrationError, match="must be a mapping"):
+        load_calibration(tmp_path / "list.yaml")
+
+
+def test_shipped_files_describe_their_sensors() -> None:
+    pd3 = load_calibration(CONFIG / "pd3.yaml")
+    micro = load_calibration(CONFIG / "micro_sensor.yaml")
+    assert pd3.outputs == micro.outputs == ("force.x", "force.z", "torque.y")
+    assert not pd3.layout.with_temperature
+    assert micro.layout.with_temperature

@@ -1,0 +1,237 @@
+"""Frame codecs: round trips, every corruption kind, and fuzzing (the parser never raises)."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+from fingertip_sensors.codec import CODEC_NAMES, check_fits, make_decoder, make_encoder
+from fingertip_sensors.dle_codec import DLE, ETX, STX
+from fingertip_sensors.frame import FrameLayout, RawFrame
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+_LIMITS = {"dle": 1 << 15, "hexline": 1 << 23, "csv": 1 << 31}
+LAYOUTS = [FrameLayout(3), FrameLayout(3, with_temperature=True), FrameLayout(1), FrameLayout(6)]
+
+
+def _frames(name: str, layout: FrameLayout, n: int, seed: int = 1) -> list[RawFrame]:
+    rng = random.Random(seed)
+    limit = _LIMITS[name]
+    out = []
+    for i in range(n):
+        counts = tuple(rng.randrange(-limit, limit) for _ in range(layout.channels))
+        # Plant the framing bytes in the data so that stuffing and escapes are exercised.
+        if i % 3 == 0:
+            counts = (0x1010, *counts[1:])
+        temperature = rng.randrange(-(1 << 15), 1 << 15) if layout.with_temperature else None
+        out.append(RawFrame(i % 65536, counts, temperature))
+    return out
+
+
+def _stream(name: str, layout: FrameLayout, frames: list[RawFrame]) -> list[bytes]:
+    encoder = make_encoder(name, layout)
+    return [encoder.encode(f) for f in frames]
+
+
+def _decode(name: str, layout: FrameLayout, data: bytes) -> list[RawFrame]:
+    decoder = make_decoder(name, layout)
+    # CSV drops the first line as a possibly cut one; give it a line to drop.
+    return decoder.feed((b"\n" if name == "csv" else b"") + data)
+
+
+@pytest.mark.parametrize("name", CODEC_NAMES)
+@pytest.mark.parametrize("layout", LAYOUTS, ids=lambda lay: f"{lay.channels}ch-t{lay.with_temperature:d}")
+def test_round_trip(name: str, layout: FrameLayout) -> None:
+    frames = _frames(name, layout, 50)
+    decoder = make_decoder(name, layout)
+    decoded = decoder.feed((b"\n" if name == "csv" else b"") + b"".join(_stream(name, layout, frames)))
+    assert decoded == frames
+    assert decoder.stats.frames == 50
+    assert decoder.stats.checksum_errors == decoder.stats.malformed == 0
+
+
+@pytest.mark.parametrize("name", CODEC_NAMES)
+def test_extreme_counts_round_trip(name: str) -> None:
+    layout = FrameLayout(3, with_temperature=True)
+    limit = _LIMITS[name]
+    frames = [
+        RawFrame(65535, (-limit, limit - 1, 0), -(1 << 15)),
+        RawFrame(0, (limit - 1, -limit, -1), (1 << 15) - 1),
+    ]
+    assert _decode(name, layout, b"".join(_stream(name, layout, frames))) == frames
+
+
+@pytest.mark.parametrize("name", CODEC_NAMES)
+def test_encoder_refuses_counts_out_of_range(name: str) -> None:
+    encoder = make_encoder(name, FrameLayout(3))
+    with pytest.raises(ValueError, match="does not fit"):
+        encoder.encode(RawFrame(0, (_LIMITS[name], 0, 0)))
+    with pytest.raises(ValueError, match="channels"):
+        encoder.encode(RawFrame(0, (0, 0)))
+
+
+def test_codec_must_fit_the_adc_range() -> None:
+    check_fits("dle", (-32768, 32767))
+    with pytest.raises(ValueError, match=r"'dle' carries counts -32768\.\.32767"):
+        check_fits("dle", (-8388608, 8388607))
+
+
+def test_unknown_codec_is_named() -> None:
+    with pytest.raises(ValueError, match=r"'morse' is unknown; choose one of dle, hexline, csv"):
+        make_decoder("morse", FrameLayout(3))
+
+
+def _middle_index(frame: bytes, name: str) -> int:
+    # A byte inside the data (not the start marker or the final check/terminator).
+    return {"dle": 5, "hexline": 8, "csv": 2}[name]
+
+
+@pytest.mark.parametrize("name", ["dle", "hexline"])
+def test_flipped_data_byte_is_a_checksum_error_and_only_that_frame_is_lost(name: str) -> None:
+    layout = FrameLayout(3)
+    frames = _frames(name, layout, 10)
+    wire = _stream(name, layout, frames)
+    bad = bytearray(wire[4])
+    i = _middle_index(wire[4], name)
+    # Flip to another valid-looking symbol so the layout still parses and only the check catches it.
+    bad[i] = bad[i] ^ 0x01 if name == "dle" else (ord("7") if bad[i] != ord("7") else ord("8"))
+    wire[4] = bytes(bad)
+    decoder = make_decoder(name, layout)
+    decoded = decoder.feed(b"".join(wire))
+    assert decoded == frames[:4] + frames[5:]
+    assert decoder.stats.checksum_errors == 1
+    assert decoder.stats.resyncs == 0
+
+
+@pytest.mark.parametrize("name", CODEC_NAMES)
+def test_dropped_byte_loses_only_that_frame(name: str) -> None:
+    layout = FrameLayout(3)
+    frames = _frames(name, layout, 10)
+    wire = _stream(name, layout, frames)
+    # Drop a separator/header byte: detectable in every codec (CSV loses a field).
+    cut = wire[4].index(b",") if name == "csv" else {"dle": 2, "hexline": 5}[name]
+    wire[4] = wire[4][:cut] + wire[4][cut + 1 :]
+    decoder = make_decoder(name, layout)
+    decoded = decoder.feed((b"\n" if name == "csv" else b"") + b"".join(wire))
+    assert decoded == frames[:4] + frames[5:]
+    assert decoder.stats.malformed + decoder.stats.checksum_errors == 1
+
+
+@pytest.mark.parametrize("name", CODEC_NAMES)
+def test_truncated_frame_followed_by_good_ones(name: str) -> None:
+    layout = FrameLayout(3, with_temperature=True)
+    frames = _frames(name, layout, 6)
+    wire = _stream(name, layout, frames)
+    wire[2] = wire[2][: len(wire[2]) // 2]  # the device was cut off mid-frame
+    decoded = _decode(name, layout, b"".join(wire))
+    # CSV cannot tell where the cut frame ends, so the next line is lost with it.
+    expected = frames[:2] + frames[4 if name == "csv" else 3 :]
+    assert decoded == expected
+
+
+@pytest.mark.parametrize("name", CODEC_NAMES)
+def test_garbage_between_frames_is_counted_as_resync(name: str) -> None:
+    layout = FrameLayout(3)
+    frames = _frames(name, layout, 4)
+    wire = _stream(name, layout, frames)
+    garbage = b"\x00\xffnoise\x01" + (b"\n" if name == "csv" else b"")
+    decoder = make_decoder(name, layout)
+    data = (b"\n" if name == "csv" else b"") + wire[0] + garbage + wire[1] + garbage + b"".join(wire[2:])
+    assert decoder.feed(data) == frames
+    if name == "csv":
+        # No start marker: each garbage line is a malformed line; the one resync is the initial sync.
+        assert (decoder.stats.resyncs, decoder.stats.malformed) == (1, 2)
+    else:
+        assert decoder.stats.resyncs == 2
+    assert decoder.stats.bytes_discarded >= 2 * (len(garbage) - 1)
+
+
+def test_dle_bad_escape_and_overlong_frames_are_malformed() -> None:
+    layout = FrameLayout(3)
+    frames = _frames("dle", layout, 3)
+    wire = _stream("dle", layout, frames)
+    bad_escape = bytes([DLE, STX, 11, DLE, 0x55])  # DLE followed by neither DLE, ETX nor STX
+    overlong = bytes([DLE, STX]) + bytes(40) + bytes([DLE, ETX, 0])
+    decoder = make_decoder("dle", layout)
+    assert decoder.feed(wire[0] + bad_escape + wire[1] + overlong + wire[2]) == frames
+    assert decoder.stats.malformed == 2
+
+
+def test_dle_frame_cut_by_a_new_start_is_malformed() -> None:
+    layout = FrameLayout(3)
+    frames = _frames("dle", layout, 2)
+    wire = _stream("dle", layout, frames)
+    decoder = make_decoder("dle", layout)
+    assert decoder.feed(wire[0][:7] + wire[1]) == frames[1:]
+    assert decoder.stats.malformed == 1
+
+
+def test_hexline_overlong_line_without_newline_is_dropped() -> None:
+    layout = FrameLayout(3)
+    frames = _frames("hexline", layout, 2)
+    wire = _stream("hexline", layout, frames)
+    decoder = make_decoder("hexline", layout)
+    assert decoder.feed(b"$" + b"0" * 200) == []
+    assert decoder.feed(wire[0] + wire[1]) == frames
+    assert decoder.stats.malformed == 1
+
+
+def test_csv_first_partial_line_is_discarded_after_reset() -> None:
+    layout = FrameLayout(3)
+    frames = _frames("csv", layout, 3)
+    wire = _stream("csv", layout, frames)
+    decoder = make_decoder("csv", layout)
+    assert decoder.feed(wire[0][3:] + wire[1] + wire[2]) == frames[1:]
+    decoder.reset()
+    assert decoder.feed(wire[0] + wire[1]) == frames[1:2]
+    assert decoder.stats.malformed == 0
+
+
+@pytest.mark.parametrize("name", CODEC_NAMES)
+@settings(max_examples=150, deadline=None)
+@given(data=st.binary(max_size=400), cuts=st.lists(st.integers(0, 400), max_size=8))
+def test_fuzz_never_raises_and_chunking_does_not_matter(name: str, data: bytes, cuts: list[int]) -> None:
+    layout = FrameLayout(3, with_temperature=True)
+    whole = make_decoder(name, layout)
+    expected = whole.feed(data)
+    chunked = make_decoder(name, layout)
+    got = []
+    start = 0
+    for cut in sorted(cuts):
+        got += chunked.feed(data[start:cut])
+        start = max(start, cut)
+    got += chunked.feed(data[start:])
+    assert got == expected
+    assert whole.stats == chunked.stats
+    for frame in got:
+        assert len(frame.counts) == 3
+        assert 0 <= frame.sequence < 65536
+        assert all(-_LIMITS[name] <= c < _LIMITS[name] for c in frame.counts)
+
+
+@pytest.mark.parametrize("name", CODEC_NAMES)
+@settings(max_examples=100, deadline=None)
+@given(garbage=st.binary(max_size=200), seed=st.integers(0, 1000))
+def test_fuzz_good_frames_after_garbage_are_recovered(name: str, garbage: bytes, seed: int) -> None:
+    layout = FrameLayout(3)
+    frames = _frames(name, layout, 6, seed)
+    decoder = make_decoder(name, layout)
+    decoded = decoder.feed(garbage + b"".join(_stream(name, layout, frames)))
+    # The garbage may swallow the first frame (or, for CSV, the first line); never more.
+    assert decoded[-5:] == frames[-5:]
+
+
+@pytest.mark.parametrize("name", ["dle", "hexline"])
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 10_000), position=st.integers(0, 1000), mask=st.integers(1, 255))
+def test_fuzz_any_single_byte_change_is_caught(name: str, seed: int, position: int, mask: int) -> None:
+    layout = FrameLayout(3, with_temperature=True)
+    frames = _frames(name, layout, 3, seed)
+    wire = _stream(name, layout, frames)
+    bad = bytearray(wire[1])
+    bad[position % len(bad)] ^= mask
+    decoded = make_decoder(name, layout).feed(wire[0] + bytes(bad) + wire[2])
+    # XOR checks catch every single-byte change; framing bytes may take the next frame with them.
+    assert frames[1] not in decoded
+    assert decoded[:1] == frames[:1]

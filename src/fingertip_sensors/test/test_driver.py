@@ -1,0 +1,242 @@
+"""The driver core against the emulator over a real pseudo-terminal, through pyserial (no ROS)."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+from fingertip_sensors.calibration import Calibration, load_calibration
+from fingertip_sensors.codec import make_decoder, make_encoder
+from fingertip_sensors.driver import LinkState, Sample, SensorDriver
+from fingertip_sensors.emulator import Emulator, Faults, PtyLink, SentFrame
+from fingertip_sensors.signal_source import StickSlipWaveform
+from fingertip_sensors.transport import SerialTransport, TransportError
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+SENSORS = {"pd3": "dle", "micro_sensor": "hexline"}
+
+
+def _wait_for(condition: Callable[[], bool], what: str, timeout_s: float = 10.0) -> None:
+    # A generous deadline only guards against hanging; the assertion is on the condition.
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.005)
+
+
+class Rig:
+    def __init__(self, tmp: Path, sensor: str, codec: str, faults: Faults | None = None) -> None:
+        self.calibration: Calibration = load_calibration(CONFIG / f"{sensor}.yaml")
+        self.link = PtyLink(tmp / f"{sensor}-{codec}")
+        self.link.plug()
+        layout = self.calibration.layout
+        source = StickSlipWaveform(centre=sensor == "micro_sensor")
+        self.emulator = Emulator(
+            self.link,
+            make_encoder(codec, layout),
+            self.calibration,
+            source,
+            rate_hz=1000.0,
+            faults=faults,
+            celsius=31.0 if layout.with_temperature else None,
+            start_sequence=65500,  # cross the counter wrap early
+            log_size=100_000,
+        )
+        self.samples: list[Sample] = []
+        self.states: list[LinkState] = []
+        self._lock = threading.Lock()
+        self.driver = SensorDriver(
+            SerialTransport(str(self.link.link_path), 921600, 0.02),
+            make_decoder(codec, layout),
+            self.calibration,
+            time.time_ns,
+            self._on_sample,
+            rate_hz=1000.0,
+            silence_timeout_s=0.2,
+            backoff_initial_s=0.02,
+            backoff_max_s=0.1,
+            on_state=lambda state, _reason: self.states.append(state),
+        )
+        self.driver.start()
+        _wait_for(lambda: self.driver.stats().state is LinkState.CONNECTED, "the driver to open the pty")
+        self.prime()
+
+    def prime(self) -> None:
+        """Send frames until one comes through: a decoder may drop the first (CSV drops a line)."""
+        before = len(self.samples)
+        for _ in range(50):
+            self.emulator.emit()
+            time.sleep(0.005)
+            if len(self.samples) > before:
+                return
+        raise AssertionError("no frame came through the link")
+
+    def _on_sample(self, sample: Sample) -> None:
+        with self._lock:
+            self.samples.append(sample)
+
+    def send(self, n: int) -> list[SentFrame]:
+        before = len(self.samples)
+        sent = []
+        for _ in range(n):
+            sent.append(self.emulator.emit())
+            time.sleep(0.001)  # no faster than the nominal 1 kHz the clock assumes
+        good = sum(1 for s in sent if s.delivered and not s.damaged)
+        _wait_for(lambda: len(self.samples) >= before + good, f"{good} samples")
+        return sent
+
+    def close(self) -> None:
+        self.driver.stop()
+        self.link.unplug()
+
+
+@pytest.fixture
+def rig_factory(tmp_path: Path) -> Iterator[Callable[..., Rig]]:
+    rigs: list[Rig] = []
+
+    def make(sensor: str, codec: str, faults: Faults | None = None) -> Rig:
+        rigs.append(Rig(tmp_path, sensor, codec, faults))
+        return rigs[-1]
+
+    yield make
+    for rig in rigs:
+        rig.close()
+
+
+@pytest.mark.parametrize(("sensor", "codec"), [*SENSORS.items(), ("pd3", "csv"), ("micro_sensor", "csv")])
+def test_values_match_what_the_emulator_sent(
+    rig_factory: Callable[..., Rig], sensor: str, codec: str
+) -> None:
+    rig = rig_factory(sensor, codec)
+    # The first frames may arrive before the driver has flushed the port: send, then compare a tail.
+    rig.send(20)
+    start = len(rig.samples)
+    sent = rig.send(300)
+    got = rig.samples[start:]
+    # A frame the pty refused (its buffer full while this busy host starved the reader) never
+    # reached the driver: it must show up as lost, and nothing else may.
+    delivered = [f for f in sent if f.delivered]
+    assert [s.sequence for s in got] == [f.sequence for f in delivered]
+    for sample, frame in zip(got, delivered, strict=True):
+        assert sample.values == pytest.approx(frame.values, rel=1e-12, abs=1e-15)
+    stats = rig.driver.stats()
+    assert stats.lost_samples == len(sent) - len(delivered)
+    assert stats.checksum_errors == 0
+    stamps = [s.stamp_ns for s in got]
+    assert stamps == sorted(stamps)
+    assert all(s.stamp_ns <= s.receive_ns for s in got)
+    if rig.calibration.temperature is not None:
+        assert got[0].temperature_c == pytest.approx(31.0, abs=0.01)
+
+
+@pytest.mark.parametrize(("sensor", "codec"), SENSORS.items())
+def test_corrupted_frames_are_the_only_ones_lost(
+    rig_factory: Callable[..., Rig], sensor: str, codec: str
+) -> None:
+    rig = rig_factory(sensor, codec, Faults(corrupt_probability=0.05, seed=7))
+    rig.send(5)
+    base = rig.driver.stats()
+    sent = rig.send(600)
+    stats = rig.driver.stats()
+    damaged = sum(s.damaged for s in sent)
+    assert damaged > 10
+    # A damaged last frame is only counted as lost once a later frame arrives.
+    rig.emulator.faults = Faults()
+    rig.send(1)
+    stats = rig.driver.stats()
+    assert stats.lost_samples - base.lost_samples == damaged
+    assert (
+        stats.checksum_errors + stats.malformed_frames - base.checksum_errors - base.malformed_frames
+        >= damaged
+    )
+
+
+def test_dropped_bytes_and_noise_are_survived(rig_factory: Callable[..., Rig]) -> None:
+    rig = rig_factory("pd3", "dle", Faults(drop_byte_probability=0.05, noise_counts=3.0, seed=3))
+    rig.send(5)
+    start = len(rig.samples)
+    sent = rig.send(400)
+    good = {f.sequence: f.values for f in sent if not f.damaged}
+    got = rig.samples[start:]
+    assert [s.sequence for s in got] == list(good)
+    for sample in got:
+        assert sample.values == pytest.approx(good[sample.sequence], abs=1e-12)
+
+
+def test_unplug_and_replug_recovers_and_reanchors(rig_factory: Callable[..., Rig]) -> None:
+    rig = rig_factory("micro_sensor", "hexline")
+    rig.send(50)
+    rig.link.unplug()
+    _wait_for(lambda: LinkState.DISCONNECTED in rig.states, "the driver to see the unplug")
+    rig.link.plug()
+    _wait_for(lambda: rig.driver.stats().connects >= 2, "the driver to reopen the port")
+    rig.prime()
+    start = len(rig.samples)
+    sent = rig.send(100)
+    assert [s.sequence for s in rig.samples[start:]] == [f.sequence for f in sent]
+    stats = rig.driver.stats()
+    assert stats.state is LinkState.CONNECTED
+    assert "pty" in stats.last_error or "serial" in stats.last_error
+    # Frames sent while unplugged were never on the wire; the reconnect re-anchors rather than
+    # counting them lost.
+    assert stats.lost_samples == 0
+
+
+def test_silent_device_is_reported_then_resumes(rig_factory: Callable[..., Rig]) -> None:
+    rig = rig_factory("pd3", "dle")
+    rig.send(20)
+    _wait_for(lambda: rig.driver.stats().state is LinkState.SILENT, "the silence to be reported")
+    assert "no data" in rig.driver.stats().last_error
+    _wait_for(lambda: rig.driver.stats().state is LinkState.CONNECTED, "the driver to reopen")
+    rig.prime()
+    before = len(rig.samples)
+    rig.send(30)
+    assert len(rig.samples) >= before + 30
+
+
+def test_tare_through_the_driver(rig_factory: Callable[..., Rig]) -> None:
+    rig = rig_factory("pd3", "dle")
+    rig.emulator._source = lambda t: (1.0, 2.0, 0.05)
+    rig.send(5)
+    rig.driver.tare.start(20)
+    rig.send(25)
+    assert rig.driver.tare.wait(1.0)
+    assert rig.driver.tare.bias == pytest.approx((1.0, 2.0, 0.05), abs=1e-3)
+    rig.send(5)
+    assert rig.samples[-1].values == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+    rig.driver.tare.reset()
+    rig.send(5)
+    assert rig.samples[-1].values == pytest.approx((1.0, 2.0, 0.05), abs=1e-3)
+
+
+def test_saturation_is_flagged(rig_factory: Callable[..., Rig]) -> None:
+    rig = rig_factory("pd3", "dle")
+    rig.emulator._source = lambda t: (11.0, 1.0, 0.0)  # beyond the 10 N rated friction
+    rig.send(10)
+    assert rig.samples[-1].saturated
+    assert rig.driver.stats().saturated_samples >= 10
+
+
+def test_missing_port_is_reported_and_retried(tmp_path: Path) -> None:
+    errors: list[str] = []
+    driver = SensorDriver(
+        SerialTransport(str(tmp_path / "nothing"), 115200, 0.02),
+        make_decoder("dle", load_calibration(CONFIG / "pd3.yaml").layout),
+        load_calibration(CONFIG / "pd3.yaml"),
+        time.time_ns,
+        lambda sample: None,
+        rate_hz=1000.0,
+        backoff_initial_s=0.01,
+        backoff_max_s=0.02,
+        on_state=lambda state, reason: errors.append(reason),
+    )
+    driver.start()
+    _wait_for(lambda: driver.stats().state is LinkState.DISCONNECTED, "the open failure")
+    driver.stop()
+    assert "nothing" in errors[0]
+    with pytest.raises(TransportError, match="not open"):
+        SerialTransport("/dev/null", 9600, 0.1).read()

@@ -1,0 +1,353 @@
+"""The driver nodes end to end: real processes, real DDS on loopback, the emulator on real ptys.
+
+One driver process per sensor is shared by the whole module; the emulators run in this process so
+that each test knows exactly which frames went onto the wire.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+rclpy = pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from fingertip_sensors.calibration import Calibration, load_calibration  # noqa: E402
+from fingertip_sensors.codec import make_encoder  # noqa: E402
+from fingertip_sensors.emulator import Emulator, PtyLink, SentFrame  # noqa: E402
+from fingertip_sensors.signal_source import IndexedRamp  # noqa: E402
+from geometry_msgs.msg import WrenchStamped  # noqa: E402
+from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
+from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[3]
+EXE = ROOT / "install" / "fingertip_sensors" / "lib" / "fingertip_sensors"
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+RATE = 1000.0
+# Not sensor-data QoS: these tests count every message, so they take the driver's reliable offer
+# with a deep queue rather than let a busy test process drop some.
+COUNTING_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _wait_for(condition: Callable[[], bool], what: str, timeout_s: float = 20.0) -> None:
+    # The deadline only stops a hung test; what is asserted is the condition itself.
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.01)
+
+
+@dataclass
+class Sensor:
+    name: str
+    node: str
+    topic: str
+    codec: str
+    calibration: Calibration
+    link: PtyLink
+    emulator: Emulator
+    ramp: IndexedRamp
+    process: subprocess.Popen[bytes]
+    messages: list[WrenchStamped] = field(default_factory=list)
+
+    def send(self, n: int) -> list[SentFrame]:
+        sent = []
+        for _ in range(n):
+            sent.append(self.emulator.emit())
+            time.sleep(1.0 / RATE)
+        return sent
+
+    def prime(self) -> None:
+        """Send until messages flow, then until the last one sent has arrived (the tty is drained)."""
+        for _ in range(2000):
+            last = self.emulator.emit()
+            time.sleep(0.002)
+            if (
+                self.messages
+                and self.ramp.index_of(self.messages[-1].wrench.torque.y) == last.sequence % 20000
+            ):
+                return
+        raise AssertionError(f"{self.name}: no messages came through")
+
+
+class Graph:
+    def __init__(self) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("e2e_probe", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.diagnostics: list[DiagnosticArray] = []
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 100)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+
+    def call(self, service_type: Any, name: str, request: Any, timeout_s: float = 20.0) -> Any:
+        client = self.node.create_client(service_type, name)
+        try:
+            assert client.wait_for_service(timeout_sec=timeout_s), f"service {name} not offered"
+            future = client.call_async(request)
+            _wait_for(future.done, f"reply of {name}", timeout_s)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture(scope="module")
+def graph() -> Iterator[Graph]:
+    g = Graph()
+    yield g
+    g.close()
+
+
+def _start_sensor(graph: Graph, tmp: Path, name: str, exe: str, *, topic: str, codec: str) -> Sensor:
+    calibration = load_calibration(CONFIG / f"{name}.yaml")
+    link = PtyLink(tmp / name)
+    link.plug()
+    quantum = abs(calibration.matrix[-1][-1])
+    ramp = IndexedRamp(RATE, quantum, (-0.2, 1.5))
+    emulator = Emulator(
+        link, make_encoder(codec, calibration.layout), calibration, ramp, rate_hz=RATE, log_size=5000
+    )
+    process = subprocess.Popen(
+        [
+            *(str(EXE / exe), "--ros-args", "-p", f"port:={link.link_path}", "-p", "diagnostics_period:=0.2"),
+            *("-p", "silence_timeout:=0.3", "-p", "reconnect_backoff_max:=0.2", "-p", "tare_samples:=50"),
+        ],
+        # A file, not a pipe nobody reads: a full pipe would stall the driver.
+        stdout=(tmp / f"{name}.log").open("wb"),
+        stderr=subprocess.STDOUT,
+    )
+    sensor = Sensor(name, exe, topic, codec, calibration, link, emulator, ramp, process)
+    graph.node.create_subscription(WrenchStamped, topic, sensor.messages.append, COUNTING_QOS)
+    return sensor
+
+
+@pytest.fixture(scope="module")
+def sensors(graph: Graph, tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Sensor]]:
+    tmp = tmp_path_factory.mktemp("ptys")
+    started = {
+        "pd3": _start_sensor(
+            graph, tmp, "pd3", "pd3_driver", topic="/fingertip/load_cell/wrench", codec="dle"
+        ),
+        "micro_sensor": _start_sensor(
+            graph,
+            tmp,
+            "micro_sensor",
+            "micro_sensor_driver",
+            topic="/fingertip/micro_sensor/wrench",
+            codec="hexline",
+        ),
+    }
+    for sensor in started.values():
+        sensor.prime()
+    yield started
+    for sensor in started.values():
+        sensor.process.terminate()
+    for sensor in started.values():
+        try:
+            sensor.process.wait(10)
+        except subprocess.TimeoutExpired:
+            sensor.process.kill()
+            sensor.process.wait(5)
+        sensor.link.unplug()
+
+
+def _field(msg: WrenchStamped, name: str) -> float:
+    vector, axis = name.split(".")
+    return float(getattr(getattr(msg.wrench, vector), axis))
+
+
+@pytest.mark.parametrize("name", ["pd3", "micro_sensor"])
+def test_published_si_values_match_what_the_emulator_sent(sensors: dict[str, Sensor], name: str) -> None:
+    sensor = sensors[name]
+    sensor.prime()
+    start = len(sensor.messages)
+    sent = sensor.send(300)
+    expected = sum(f.delivered for f in sent)
+    _wait_for(lambda: len(sensor.messages) >= start + expected, f"{expected} messages")
+    got = sensor.messages[start : start + expected]
+    by_index = {f.sequence % 20000: f for f in sent}
+    outputs = sensor.calibration.outputs
+    for msg in got:
+        frame = by_index[sensor.ramp.index_of(msg.wrench.torque.y)]
+        for field_name, value in zip(outputs, frame.values, strict=True):
+            assert _field(msg, field_name) == pytest.approx(value, rel=1e-9, abs=1e-12)
+        # Quantisation: what was meant (the ramp's base) is within one count's worth.
+        for field_name, meant, quantum in zip(
+            outputs[:2], (-0.2, 1.5), sensor.calibration.quantum(), strict=False
+        ):
+            assert abs(_field(msg, field_name) - meant) <= quantum
+        for unmeasured in ("force.y", "torque.x", "torque.z"):
+            assert math.isnan(_field(msg, unmeasured))
+        assert msg.header.frame_id == {"pd3": "load_cell", "micro_sensor": "micro_sensor"}[name]
+    indices = [sensor.ramp.index_of(m.wrench.torque.y) for m in got]
+    # Frames the pty refused (buffer full on a starved host) never reached the driver.
+    assert indices == [f.sequence % 20000 for f in sent if f.delivered][: len(indices)]
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got]
+    assert stamps == sorted(stamps)
+
+
+def _latest_status(graph: Graph, node: str) -> dict[str, str]:
+    for array in reversed(graph.diagnostics):
+        for status in array.status:
+            if f"/{node}:" in status.name:
+                return {
+                    "level": str(int.from_bytes(status.level, "little")),
+                    **{kv.key: kv.value for kv in status.values},
+                }
+    return {}
+
+
+def test_diagnostics_report_rate_and_counters(graph: Graph, sensors: dict[str, Sensor]) -> None:
+    for sensor in sensors.values():
+        sensor.send(50)
+        _wait_for(lambda s=sensor: _latest_status(graph, s.node).get("connection") == "connected", "a report")
+        status = _latest_status(graph, sensor.node)
+        for key in ("rate_hz", "lost_samples", "checksum_errors", "resyncs", "saturated_samples", "connects"):
+            assert key in status
+        assert status["lost_samples"] == "0"
+    assert "temperature_c" in _latest_status(graph, "micro_sensor_driver")
+
+
+def test_tare_and_reset_tare_services(graph: Graph, sensors: dict[str, Sensor]) -> None:
+    sensor = sensors["pd3"]
+    sensor.emulator.start()
+    try:
+        reply = graph.call(Trigger, "/pd3_driver/tare", Trigger.Request())
+        assert reply.success, reply.message
+        assert "50 samples" in reply.message
+        count = len(sensor.messages)
+        _wait_for(lambda: len(sensor.messages) > count + 20, "tared messages")
+        assert abs(sensor.messages[-1].wrench.force.z) <= 2 * sensor.calibration.quantum()[1]
+        reply = graph.call(Trigger, "/pd3_driver/reset_tare", Trigger.Request())
+        assert reply.success
+        count = len(sensor.messages)
+        _wait_for(lambda: len(sensor.messages) > count + 20, "untared messages")
+        assert sensor.messages[-1].wrench.force.z == pytest.approx(1.5, abs=sensor.calibration.quantum()[1])
+    finally:
+        sensor.emulator.stop()
+        sensor.emulator = Emulator(
+            sensor.link,
+            sensor.emulator._encoder,
+            sensor.calibration,
+            sensor.ramp,
+            rate_hz=RATE,
+            log_size=5000,
+        )
+
+
+def _set(graph: Graph, node: str, name: str, value: ParameterValue) -> Any:
+    request = SetParameters.Request(parameters=[ParameterMsg(name=name, value=value)])
+    return graph.call(SetParameters, f"/{node}/set_parameters", request).results[0]
+
+
+def test_bad_parameters_are_refused_with_a_reason(graph: Graph, sensors: dict[str, Sensor]) -> None:
+    string = ParameterType.PARAMETER_STRING
+    result = _set(graph, "pd3_driver", "frame_id", ParameterValue(type=string, string_value=" "))
+    assert not result.successful
+    assert "frame_id" in result.reason and "non-empty" in result.reason
+    result = _set(graph, "pd3_driver", "tare_samples", ParameterValue(type=ParameterType.PARAMETER_INTEGER))
+    assert not result.successful and "tare_samples" in result.reason
+    result = _set(graph, "pd3_driver", "codec", ParameterValue(type=string, string_value="csv"))
+    assert not result.successful and "codec" in result.reason
+    result = _set(graph, "pd3_driver", "frame_id", ParameterValue(type=string, string_value="pd3_link"))
+    assert result.successful
+    sensor = sensors["pd3"]
+    count = len(sensor.messages)
+    sensor.send(20)
+    _wait_for(lambda: len(sensor.messages) >= count + 20, "messages")
+    assert sensor.messages[-1].header.frame_id == "pd3_link"
+    _set(graph, "pd3_driver", "frame_id", ParameterValue(type=string, string_value="load_cell"))
+
+
+def test_unplug_and_replug_recovers(graph: Graph, sensors: dict[str, Sensor]) -> None:
+    sensor = sensors["micro_sensor"]
+    sensor.send(20)
+    sensor.link.unplug()
+    _wait_for(
+        lambda: _latest_status(graph, sensor.node).get("connection") == "disconnected", "the unplug report"
+    )
+    assert _latest_status(graph, sensor.node)["level"] == "2"  # ERROR
+    sensor.link.plug()
+    sensor.prime()
+    start = len(sensor.messages)
+    sent = sensor.send(100)
+    expected = sum(f.delivered for f in sent)
+    _wait_for(lambda: len(sensor.messages) >= start + expected, "messages after the replug")
+    indices = [sensor.ramp.index_of(m.wrench.torque.y) for m in sensor.messages[start : start + expected]]
+    assert indices == [f.sequence % 20000 for f in sent if f.delivered][: len(indices)]
+    _wait_for(
+        lambda: _latest_status(graph, sensor.node).get("connection") == "connected", "the reconnect report"
+    )
+    assert int(_latest_status(graph, sensor.node)["connects"]) >= 2
+    assert sensor.process.poll() is None
+
+
+def test_a_bad_start_parameter_stops_the_node_with_a_reason(ros_env: dict[str, str]) -> None:
+    done = subprocess.run(
+        [str(EXE / "pd3_driver"), "--ros-args", "-p", "codec:=morse"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=ros_env,
+        check=False,
+    )
+    assert done.returncode == 2
+    assert "codec='morse'" in done.stderr and "dle, hexline, csv" in done.stderr
+
+
+def test_emulator_executable_feeds_a_driver_over_udp(graph: Graph, ros_env: dict[str, str]) -> None:
+    import socket  # noqa: PLC0415
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    received: list[WrenchStamped] = []
+    subscription = graph.node.create_subscription(
+        WrenchStamped, "/udp/fingertip/load_cell/wrench", received.append, COUNTING_QOS
+    )
+    udp = ["-p", "udp_host:=127.0.0.1", "-p", f"udp_port:={port}"]
+    processes = [
+        subprocess.Popen(
+            [str(EXE / "pd3_driver"), "--ros-args", "-r", "__ns:=/udp", "-p", "transport:=udp", *udp],
+            env=ros_env,
+        ),
+        subprocess.Popen(
+            [str(EXE / "sensor_emulator"), "--ros-args", "-r", "__ns:=/udp", "-p", "link:=udp", *udp],
+            env=ros_env,
+        ),
+    ]
+    try:
+        _wait_for(lambda: len(received) >= 200, "200 messages over UDP")
+        for msg in received[-100:]:
+            # The waveform's friction opposes the +x drag (cross-talk in the matrix adds a hair).
+            assert msg.wrench.force.x <= 1e-3
+            assert 0.0 <= msg.wrench.force.z <= 2.0 + 1e-3
+            assert math.isnan(msg.wrench.force.y)
+    finally:
+        graph.node.destroy_subscription(subscription)
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.wait(10)
