@@ -9,6 +9,8 @@ case $- in *u*) _ft_u=1; set +u ;; *) _ft_u=0 ;; esac
 . "$_ft_root/install/local_setup.bash"
 [ "$_ft_u" = 1 ] && set -u
 export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:+$AMENT_PREFIX_PATH:}$VIRTUAL_ENV"
+# The model's command-line tools (fingertip-sim, fingertip-bench) on PATH.
+export PATH="$_ft_root/install/fingertip_model/lib/fingertip_model:$PATH"
 # No DDS traffic may leave loopback on these machines; a caller may pick its own domain.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( $$ % 100 + 1 ))}"

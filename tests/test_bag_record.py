@@ -35,7 +35,7 @@ def start_recorder(out: Path, *params: str) -> subprocess.Popen[str]:
     return subprocess.Popen(args, env=dict(os.environ), text=True, stderr=subprocess.PIPE)
 
 
-def play(bag: Path, tmp: Path) -> dict[str, object]:
+def play(bag: Path, tmp: Path, wait: float = 30.0) -> dict[str, object]:
     report = tmp / "report.json"
     args = [
         str(EXE / "bag_replay"),
@@ -43,7 +43,7 @@ def play(bag: Path, tmp: Path) -> dict[str, object]:
         "-p",
         f"bag:={bag}",
         "-p",
-        "wait_for_subscribers:=30.0",
+        f"wait_for_subscribers:={wait}",
         "-p",
         "rate:=4.0",
         "-p",
@@ -91,7 +91,7 @@ def test_record_then_replay_is_lossless_and_signal_leaves_complete_bag(
             assert rec.topics[topic].type_hash == src.topics[topic].type_hash
         # Offers as the graph reports them (reliability, durability; history/depth are not discovered).
         assert rec.topics[SampleTopics.MICRO].qos[0].reliability.name == "RELIABLE"
-    assert play(out, tmp_path)["published"] == report["published"]  # the recorded bag replays too
+    assert play(out, tmp_path, wait=0.0)["published"] == report["published"]  # the recorded bag replays too
     # The mcap tools read it too, decoding every message from the stored definitions.
     decoded = list(read_ros2_messages(str(next(out.glob("*.mcap")))))
     assert len(decoded) == report["published"]

@@ -5,6 +5,7 @@ Assertions are on content, order and exit status, never on timing.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import pickle
@@ -32,6 +33,7 @@ BUNDLED = (
     if (ROOT / "bags").is_dir()
     else []
 )
+_RUNS = itertools.count()
 TYPES = {
     SampleTopics.MICRO: "geometry_msgs/msg/WrenchStamped",
     SampleTopics.LOAD_CELL: "geometry_msgs/msg/WrenchStamped",
@@ -83,14 +85,32 @@ def probe(tmp: Path, topics: dict[str, str], expect: int) -> tuple[subprocess.Po
 def replay_into_probe(
     bag: Path, tmp: Path, topics: dict[str, str], expect: int, *params: str
 ) -> tuple[Any, Any]:
-    sub, out = probe(tmp, topics, expect)
+    """Replay into a probe; recorded topics are pushed under a fresh prefix so that no subscriber
+    left over from another test (a killed process lingers in discovery) can count as the probe."""
+    prefix = f"/t{next(_RUNS)}"
+    remaps = [
+        f"'{t}:={prefix}{t}'" for t in topics if t != "/clock" and not any(f"{t}:=" in p for p in params)
+    ]
+    renamed = {
+        (t if t == "/clock" or not any(f"'{t}:=" in r for r in remaps) else prefix + t): m
+        for t, m in topics.items()
+    }
+    extra = (
+        ["-p", f"remap:=[{', '.join(remaps)}]"]
+        if remaps and not any(p.startswith("remap:=") for p in params)
+        else []
+    )
+    sub, out = probe(tmp, renamed, expect)
     try:
-        proc, report = replay(bag, tmp, "-p", "wait_for_subscribers:=30.0", *params)
+        proc, report = replay(bag, tmp, "-p", "wait_for_subscribers:=30.0", *extra, *params)
         assert proc.returncode == 0, proc.stderr
         assert sub.wait(timeout=60) == 0, "the probe did not receive every expected message"
     finally:
         sub.kill()
-    return pickle.loads(out.read_bytes()), report
+    received = [(t.removeprefix(prefix), at, d) for t, at, d in pickle.loads(out.read_bytes())]
+    if report is not None:
+        report["topics"] = {t.removeprefix(prefix): n for t, n in report["topics"].items()}
+    return received, report
 
 
 def topic_types(bag: Path) -> dict[str, str]:
@@ -147,7 +167,7 @@ def test_filter_remap_offset_duration_and_loop(fresh_bags: dict[str, Path], tmp_
         "-p",
         "loop:=true",
         "-p",
-        "rate:=5.0",
+        "rate:=1.0",
         "-p",
         "max_passes:=2",
     )
@@ -160,8 +180,24 @@ def test_start_paused_resumes_on_service(fresh_bags: dict[str, Path], tmp_path: 
     bag = fresh_bags["mcap_v9"]
     with open_bag(bag) as b:
         count = b.message_count
-    sub, out = probe(tmp_path, TYPES, count)
-    args = [str(REPLAY), "--ros-args", "-p", f"bag:={bag}", "-p", "start_paused:=true", "-p", "rate:=4.0"]
+    prefix = f"/t{next(_RUNS)}"
+    sub, out = probe(tmp_path, {prefix + t: m for t, m in TYPES.items()}, count)
+    remaps = ", ".join(f"'{t}:={prefix}{t}'" for t in TYPES)
+    # Paused playback waits for the probe first, so nothing is sent before it is matched.
+    args = [
+        str(REPLAY),
+        "--ros-args",
+        "-p",
+        f"bag:={bag}",
+        "-p",
+        "start_paused:=true",
+        "-p",
+        "rate:=4.0",
+        "-p",
+        "wait_for_subscribers:=30.0",
+        "-p",
+        f"remap:=[{remaps}]",
+    ]
     player = subprocess.Popen(args, env=dict(os.environ), text=True, stderr=subprocess.PIPE)
     rclpy.init()
     node = rclpy.create_node("bag_replay_test_client")

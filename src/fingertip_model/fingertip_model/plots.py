@@ -17,13 +17,13 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from fingertip_model import simulate  # noqa: E402
-from fingertip_model.result import Result  # noqa: E402
-from fingertip_model.scene import load_scene  # noqa: E402
-from fingertip_model.solvers import available  # noqa: E402
+from fingertip_model import simulate
+from fingertip_model.result import Result
+from fingertip_model.scene import load_scene
+from fingertip_model.solvers import available
 
 __all__ = ["figure_first_slip", "figure_friction_one_end", "figure_total_friction", "main",
            "refinement_study", "result_figures"]

@@ -4,11 +4,11 @@ import json
 from pathlib import Path
 
 import pytest
-
-from fingertip_model import simulate
 from fingertip_model.calibration import calibrate_mu
 from fingertip_model.cli import ProgressBar, main
 from fingertip_model.scene import load_scene
+
+from fingertip_model import simulate
 
 
 def test_cli_writes_json_csv_and_plots(tmp_path: Path) -> None:

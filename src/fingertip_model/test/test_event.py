@@ -117,3 +117,15 @@ def test_unknown_option_is_refused() -> None:
         simulate(_single(), solver="event", bogus=1)
     with pytest.raises(ValueError, match="allowed"):
         simulate(_single(), solver="no_such_solver")
+
+
+def test_recorded_trajectory_with_reversal_keeps_coulomb_and_energy() -> None:
+    scene = load_scene("paper").replace(trajectory_times=(0.0, 1.0, 2.5, 3.0),
+                                        trajectory_positions=(0.0, 0.004, -0.001, -0.001))
+    result = simulate(scene, output_step=1e-4)
+    assert result.stats["events_knot"] == 2
+    assert result.energy.relative_residual < 1e-9
+    limit = result.chain.mu_s * result.chain.normal_force
+    assert np.all(np.abs(result.friction) <= limit * (1 + 1e-9) + 1e-15)
+    # After the reversal friction changes sign: the drag now pulls towards -x.
+    assert result.total_friction[-1] < 0.0 < result.total_friction[len(result.time) // 3]

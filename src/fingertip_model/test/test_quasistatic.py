@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-
-from fingertip_model import simulate
 from fingertip_model.chain import Chain
 from fingertip_model.scene import load_scene
+
+from fingertip_model import simulate
 
 
 def test_quasistatic_single_end_breaks_when_the_bending_force_reaches_the_limit() -> None:

@@ -13,12 +13,15 @@ last data byte is sent twice. ``BCC`` is the XOR of the unstuffed bytes from ``L
 from __future__ import annotations
 
 import struct
+from functools import reduce
+from operator import xor
 
 from fingertip_sensors.frame import CodecStats, FrameLayout, RawFrame
 
 DLE = 0x10
 STX = 0x02
 ETX = 0x03
+_DLE_BYTE = bytes((DLE,))
 CMD_SAMPLE = 0x30
 _HEADER = 5  # LEN, CMD, SEQ(2), STATUS
 _COUNT_MIN = -(1 << 15)
@@ -56,9 +59,7 @@ class DleEncoder:
         payload = struct.pack(
             self._fmt, self._length, CMD_SAMPLE, frame.sequence % 65536, frame.status & 0xFF, *values
         )
-        bcc = ETX
-        for byte in payload:
-            bcc ^= byte
+        bcc = reduce(xor, payload, ETX)
         stuffed = payload.replace(b"\x10", b"\x10\x10")
         return b"\x10\x02" + stuffed + b"\x10\x03" + bytes((bcc,))
 
@@ -71,7 +72,7 @@ class DleDecoder:
     def __init__(self, layout: FrameLayout) -> None:
         self._layout = layout
         self._length = _payload_length(layout)
-        self._fmt = "<BBHB" + "h" * ((self._length - _HEADER) // 2)
+        self._struct = struct.Struct("<BBHB" + "h" * ((self._length - _HEADER) // 2))
         self._state = _HUNT
         self._body = bytearray()
         self._body_wire = 0  # bytes of the current frame as sent, for the discard count
@@ -84,23 +85,51 @@ class DleDecoder:
         self._body_wire = 0
 
     def feed(self, data: bytes) -> list[RawFrame]:
+        # A state machine over the bytes, except that the runs it only copies or skips (plain body
+        # bytes up to the next DLE, stray bytes before one) are found with bytes.find and moved as
+        # one slice: a frame takes a handful of steps instead of one Python iteration per byte.
         frames: list[RawFrame] = []
         stats = self.stats
         body = self._body
         state = self._state
         limit = self._length
-        for byte in data:
+        view = memoryview(data)
+        pos = 0
+        size = len(data)
+        while pos < size:
             if state == _BODY:
-                self._body_wire += 1
-                if byte == DLE:
+                end = data.find(_DLE_BYTE, pos)
+                if end < 0:
+                    end = size
+                room = limit - len(body)
+                if end - pos > room:
+                    # The byte after the room left makes the frame longer than the layout allows.
+                    self._body_wire += room + 1
+                    stats.malformed += 1
+                    stats.discard(self._body_wire + 2)
+                    state = _HUNT
+                    pos += room + 1
+                    continue
+                body += view[pos:end]
+                self._body_wire += end - pos
+                pos = end
+                if pos < size:  # stopped at a DLE: an escape, the end, or a new start
+                    self._body_wire += 1
                     state = _BODY_DLE
-                else:
-                    body.append(byte)
-                    if len(body) > limit:
-                        stats.malformed += 1
-                        stats.discard(self._body_wire + 2)
-                        state = _HUNT
-            elif state == _BODY_DLE:
+                    pos += 1
+                continue
+            if state == _HUNT:
+                start = data.find(_DLE_BYTE, pos)
+                if start < 0:
+                    stats.discard(size - pos)
+                    break
+                stats.discard(start - pos)
+                state = _HUNT_DLE
+                pos = start + 1
+                continue
+            byte = data[pos]
+            pos += 1
+            if state == _BODY_DLE:
                 self._body_wire += 1
                 if byte == DLE:
                     body.append(DLE)
@@ -127,11 +156,6 @@ class DleDecoder:
                 if frame is not None:
                     frames.append(frame)
                 state = _HUNT
-            elif state == _HUNT:
-                if byte == DLE:
-                    state = _HUNT_DLE
-                else:
-                    stats.discard(1)
             elif byte == STX:  # _HUNT_DLE from here on
                 body.clear()
                 self._body_wire = 0
@@ -148,9 +172,7 @@ class DleDecoder:
         body = self._body
         stats = self.stats
         wire = self._body_wire + 3
-        check = ETX
-        for byte in body:
-            check ^= byte
+        check = reduce(xor, body, ETX)
         if len(body) != self._length or body[0] != self._length or body[1] != CMD_SAMPLE:
             stats.malformed += 1
             stats.discard(wire, lost_framing=False)
@@ -159,7 +181,7 @@ class DleDecoder:
             stats.checksum_errors += 1
             stats.discard(wire, lost_framing=False)
             return None
-        _, _, sequence, status, *values = struct.unpack(self._fmt, body)
+        _, _, sequence, status, *values = self._struct.unpack(body)
         temperature = values.pop() if self._layout.with_temperature else None
         stats.good_frame()
         return RawFrame(sequence, tuple(values), temperature, status)

@@ -13,6 +13,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 from fingertip_sensors.calibration import Calibration
 from fingertip_sensors.codec import Decoder
@@ -30,8 +31,7 @@ class LinkState(enum.Enum):
     STOPPED = "stopped"
 
 
-@dataclass(frozen=True, slots=True)
-class Sample:
+class Sample(NamedTuple):
     """One calibrated sample; ``values`` are tared SI values in ``Calibration.outputs`` order."""
 
     stamp_ns: int

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 
-@dataclass(frozen=True, slots=True)
-class RawFrame:
-    """One decoded sample in device units.
+class RawFrame(NamedTuple):
+    """One decoded sample in device units (a named tuple: decoders build one per sample, cheaply).
 
     ``sequence`` is the device's free-running sample counter (modulo ``FrameLayout.counter_modulus``),
     ``counts`` the A/D readings of the measuring channels in order, ``temperature`` the raw

@@ -11,6 +11,10 @@ layout carries one. ``CC``: XOR of every character strictly between ``$`` and ``
 
 from __future__ import annotations
 
+import re
+from functools import reduce
+from operator import xor
+
 from fingertip_sensors.frame import CodecStats, FrameLayout, RawFrame
 
 _COUNT_BITS = 24
@@ -18,7 +22,6 @@ _COUNT_MIN = -(1 << (_COUNT_BITS - 1))
 _COUNT_MAX = (1 << (_COUNT_BITS - 1)) - 1
 _TEMP_MIN = -(1 << 15)
 _TEMP_MAX = (1 << 15) - 1
-_HEX = frozenset(b"0123456789abcdefABCDEF")
 _START = 0x24  # '$'
 _END = 0x0A  # '\n'
 
@@ -30,10 +33,16 @@ def _line_length(layout: FrameLayout) -> int:
 
 
 def _checksum(body: bytes) -> int:
-    check = 0
-    for byte in body:
-        check ^= byte
-    return check
+    return reduce(xor, body, 0)
+
+
+def _line_pattern(layout: FrameLayout) -> re.Pattern[bytes]:
+    """The whole line, one group per field in order: counter, channels, [temperature], check."""
+    hex_digits = b"[0-9A-Fa-f]"
+    pattern = rb"\$(" + hex_digits + rb"{4})" + (rb",(" + hex_digits + rb"{6})") * layout.channels
+    if layout.with_temperature:
+        pattern += rb",(" + hex_digits + rb"{4})"
+    return re.compile(pattern + rb"\*(" + hex_digits + rb"{2})\r\n")
 
 
 def _signed(text: bytes, bits: int) -> int:
@@ -75,6 +84,7 @@ class HexLineDecoder:
     def __init__(self, layout: FrameLayout) -> None:
         self._layout = layout
         self._length = _line_length(layout)
+        self._pattern = _line_pattern(layout)
         self._line = bytearray()
         self._in_line = False
         self.stats = CodecStats()
@@ -129,29 +139,17 @@ class HexLineDecoder:
 
     def _parse(self, line: bytes) -> RawFrame | None:
         stats = self.stats
-        layout = self._layout
-        if len(line) != self._length or line[-5] != 0x2A or line[-2:] != b"\r\n":  # '*'
+        match = self._pattern.fullmatch(line) if len(line) == self._length else None
+        if match is None:
             stats.malformed += 1
             stats.discard(len(line), lost_framing=False)
             return None
-        body = line[1:-5]
-        check = line[-4:-2]
-        fields = body.split(b",")
-        widths = [4] + [6] * layout.channels + ([4] if layout.with_temperature else [])
-        if (
-            len(fields) != len(widths)
-            or any(len(f) != w for f, w in zip(fields, widths, strict=True))
-            or not all(c in _HEX for c in body if c != 0x2C)
-            or not all(c in _HEX for c in check)
-        ):
-            stats.malformed += 1
-            stats.discard(len(line), lost_framing=False)
-            return None
-        if int(check, 16) != _checksum(body):
+        sequence, *values, check = match.groups()
+        if int(check, 16) != _checksum(line[1:-5]):
             stats.checksum_errors += 1
             stats.discard(len(line), lost_framing=False)
             return None
-        counts = tuple(_signed(f, _COUNT_BITS) for f in fields[1 : 1 + layout.channels])
-        temperature = _signed(fields[-1], 16) if layout.with_temperature else None
+        temperature = _signed(values.pop(), 16) if self._layout.with_temperature else None
+        counts = tuple(_signed(v, _COUNT_BITS) for v in values)
         stats.good_frame()
-        return RawFrame(int(fields[0], 16), counts, temperature)
+        return RawFrame(int(sequence, 16), counts, temperature)

@@ -8,13 +8,12 @@ seconds per second so that a device crystal slower than nominal is still followe
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 _NS = 1_000_000_000
 
 
-@dataclass(frozen=True, slots=True)
-class Stamp:
+class Stamp(NamedTuple):
     stamp_ns: int
     lost: int
     """Samples the counter says went missing just before this one."""

@@ -228,7 +228,7 @@ def solve_quasistatic(scene: Scene, /, *, output_step: float = 1e-3, **unknown: 
                              "jump_dissipation": qs.jump_dissipation,
                              **{f"events_{k}": v for k, v in qs.events.items()}}
     steps = math.floor(scene.duration / output_step + 1e-9)
-    grid = np.arange(steps + 1) * output_step
+    grid = np.asarray(np.arange(steps + 1) * output_step, dtype=np.float64)
     if grid[-1] < scene.duration:
         grid = np.append(grid, scene.duration)
     return qs.sample(grid, stats)
