@@ -88,18 +88,11 @@ def replay_into_probe(
     """Replay into a probe; recorded topics are pushed under a fresh prefix so that no subscriber
     left over from another test (a killed process lingers in discovery) can count as the probe."""
     prefix = f"/t{next(_RUNS)}"
-    remaps = [
-        f"'{t}:={prefix}{t}'" for t in topics if t != "/clock" and not any(f"{t}:=" in p for p in params)
-    ]
-    renamed = {
-        (t if t == "/clock" or not any(f"'{t}:=" in r for r in remaps) else prefix + t): m
-        for t, m in topics.items()
-    }
-    extra = (
-        ["-p", f"remap:=[{', '.join(remaps)}]"]
-        if remaps and not any(p.startswith("remap:=") for p in params)
-        else []
-    )
+    # A test that remaps by itself names unique output topics already.
+    own_remap = any(p.startswith("remap:=") for p in params)
+    moved = [] if own_remap else [t for t in topics if t != "/clock"]
+    renamed = {(prefix + t if t in moved else t): m for t, m in topics.items()}
+    extra = ["-p", "remap:=[" + ", ".join(f"'{t}:={prefix}{t}'" for t in moved) + "]"] if moved else []
     sub, out = probe(tmp, renamed, expect)
     try:
         proc, report = replay(bag, tmp, "-p", "wait_for_subscribers:=30.0", *extra, *params)
@@ -144,11 +137,12 @@ def test_bundled_bag_replays_byte_for_byte(bag: Path, tmp_path: Path) -> None:
 
 def test_filter_remap_offset_duration_and_loop(fresh_bags: dict[str, Path], tmp_path: Path) -> None:
     bag = fresh_bags["mcap_v9"]
+    left = f"/left{next(_RUNS)}/wrench"  # unique: no lingering subscriber of an earlier run matches
     with open_bag(bag) as b:
         lo, hi = b.start_ns + 100_000_000, b.start_ns + 200_000_000
         wanted = [m.data for m in b.messages([SampleTopics.MICRO], lo, hi)]
     topics = {
-        "/left/wrench": TYPES[SampleTopics.MICRO],
+        left: TYPES[SampleTopics.MICRO],
         SampleTopics.LOAD_CELL: TYPES[SampleTopics.LOAD_CELL],
     }
     received, report = replay_into_probe(
@@ -159,7 +153,7 @@ def test_filter_remap_offset_duration_and_loop(fresh_bags: dict[str, Path], tmp_
         "-p",
         f"topics:=[{SampleTopics.MICRO}]",
         "-p",
-        f"remap:=['{SampleTopics.MICRO}:=/left/wrench']",
+        f"remap:=['{SampleTopics.MICRO}:={left}']",
         "-p",
         "start_offset:=0.1",
         "-p",
@@ -171,9 +165,9 @@ def test_filter_remap_offset_duration_and_loop(fresh_bags: dict[str, Path], tmp_
         "-p",
         "max_passes:=2",
     )
-    assert [t for t, _, _ in received] == ["/left/wrench"] * len(received)
+    assert [t for t, _, _ in received] == [left] * len(received)
     assert [d for _, _, d in received] == wanted + wanted
-    assert report["passes"] == 2 and report["topics"] == {"/left/wrench": 2 * len(wanted)}
+    assert report["passes"] == 2 and report["topics"] == {left: 2 * len(wanted)}
 
 
 def test_start_paused_resumes_on_service(fresh_bags: dict[str, Path], tmp_path: Path) -> None:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from operator import gt, mul, sub
 from pathlib import Path
 from typing import Any
 
@@ -108,9 +109,15 @@ class Calibration:
         return self.temperature.celsius(temperature_counts)
 
     def to_si(self, counts: Sequence[int], temperature_counts: int | None = None) -> tuple[float, ...]:
-        """SI values of ``outputs`` for one sample (temperature-compensated when the sensor has it)."""
-        centred = [c - o for c, o in zip(counts, self.offset, strict=True)]
-        values = [sum(m * c for m, c in zip(row, centred, strict=True)) for row in self.matrix]
+        """SI values of ``outputs`` for one sample (temperature-compensated when the sensor has it).
+
+        The per-sample hot path: plain floats through ``map`` (numpy costs microseconds per call
+        on vectors of three).
+        """
+        if len(counts) != len(self.offset):
+            raise ValueError(f"sample has {len(counts)} channels, calibration {self.source} wants {len(self.offset)}")
+        centred = tuple(map(sub, counts, self.offset))
+        values = [sum(map(mul, row, centred)) for row in self.matrix]
         t = self.temperature
         if t is not None and temperature_counts is not None:
             delta = t.celsius(temperature_counts) - t.reference
@@ -143,9 +150,9 @@ class Calibration:
     def saturated(self, counts: Sequence[int], values: Sequence[float]) -> bool:
         """True when the A/D clipped or any output lies beyond its rated range."""
         low, high = self.adc_range
-        if any(c <= low or c >= high for c in counts):
+        if min(counts) <= low or max(counts) >= high:
             return True
-        return any(abs(v) > r for v, r in zip(values, self.rated, strict=True))
+        return any(map(gt, map(abs, values), self.rated))
 
     def quantum(self) -> tuple[float, ...]:
         """The SI change one count on each channel can make in each output (for tolerances)."""

@@ -2,13 +2,14 @@
 
 The reading, decoding, stamping and calibration live in the pure-Python ``SensorDriver``; this
 module wires it to ROS. Samples are published from the driver's reader thread (rclpy publishers
-are thread-safe), so no executor hop sits between a frame's last byte and the wire.
+are thread-safe), so no executor hop sits between a frame's last byte and the wire, and they are
+published serialised (``WrenchCdr``), which costs a fraction of rclpy's typed publish.
 """
 
 from __future__ import annotations
 
-import math
 import sys
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -17,6 +18,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import ClockChange, JumpThreshold, TimeJump
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -27,6 +29,7 @@ from fingertip_sensors.codec import CODEC_NAMES, check_fits, make_decoder
 from fingertip_sensors.driver import DriverStats, LinkState, Sample, SensorDriver
 from fingertip_sensors.node_parameters import ParameterSet, ParameterSpec
 from fingertip_sensors.transport import SerialTransport, Transport, UdpTransport
+from fingertip_sensors.wrench_cdr import WrenchCdr
 
 # REP 2003: sensor drivers publish reliable; consumers pick sensor-data (best effort) QoS.
 WRENCH_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -110,11 +113,6 @@ def _specs(profile: SensorProfile) -> list[ParameterSpec]:
     ]
 
 
-def _set_field(msg: WrenchStamped, name: str, value: float) -> None:
-    vector, axis = name.split(".")
-    setattr(getattr(msg.wrench, vector), axis, value)
-
-
 class DriverNode(Node):
     """A sensor driver node; ``profile`` picks the sensor's names and defaults."""
 
@@ -133,6 +131,8 @@ class DriverNode(Node):
         except ValueError as error:
             raise ValueError(f"parameter codec={p['codec']!r}: {error}") from error
         self._fields: Sequence[str] = self.calibration.outputs
+        self._cdr = WrenchCdr(p["frame_id"], self._fields)
+        self.params.on_change = self._on_parameter
         self._publisher = self.create_publisher(WrenchStamped, profile.topic, WRENCH_QOS)
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         services = MutuallyExclusiveCallbackGroup()
@@ -146,6 +146,11 @@ class DriverNode(Node):
             transport = SerialTransport(p["port"], p["baud_rate"], p["read_timeout"])
             self._hardware_id = p["port"]
         self._ros_clock = self.get_clock()
+        self._sim_time = self._ros_clock.ros_time_is_active
+        self._clock_jumps = self._ros_clock.create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=None, on_clock_change=True),
+            post_callback=self._on_clock_change,
+        )
         self.driver = SensorDriver(
             transport,
             make_decoder(p["codec"], self.calibration.layout),
@@ -173,21 +178,29 @@ class DriverNode(Node):
         self.driver.start()
 
     def _now_ns(self) -> int:
-        return int(self._ros_clock.now().nanoseconds)
+        # Without a /clock override ROS time is the system clock (CLOCK_REALTIME): read it directly,
+        # as Clock.now() builds a Time object per call (several microseconds, once per read).
+        if self._sim_time:
+            return int(self._ros_clock.now().nanoseconds)
+        return time.time_ns()
+
+    def _on_clock_change(self, jump: TimeJump) -> None:
+        if jump.clock_change in (ClockChange.ROS_TIME_ACTIVATED, ClockChange.ROS_TIME_DEACTIVATED):
+            self._sim_time = jump.clock_change == ClockChange.ROS_TIME_ACTIVATED
+
+    def _on_parameter(self, name: str, value: Any) -> None:
+        if name == "frame_id":
+            self._cdr = WrenchCdr(value, self._fields)  # swapped whole: the reader sees old or new
 
     def _publish(self, sample: Sample) -> None:
-        if not self.context.ok():
+        # The message goes out serialised (WrenchCdr): the typed publish of rclpy would convert
+        # a WrenchStamped field by field, the largest cost per sample at 1 kHz.
+        try:
+            self._publisher.publish(self._cdr.encode(sample.stamp_ns, sample.values))
+        except RuntimeError:
+            if self.context.ok():
+                raise
             return  # shutting down: the reader thread outlives the context by a read timeout
-        msg = WrenchStamped()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(sample.stamp_ns, 1_000_000_000)
-        msg.header.frame_id = self.params.values["frame_id"]
-        # The 3-axis sensors leave three of the six wrench axes unmeasured: NaN, never 0.
-        wrench = msg.wrench
-        wrench.force.x = wrench.force.y = wrench.force.z = math.nan
-        wrench.torque.x = wrench.torque.y = wrench.torque.z = math.nan
-        for name, value in zip(self._fields, sample.values, strict=True):
-            _set_field(msg, name, value)
-        self._publisher.publish(msg)
         self._last_temperature = sample.temperature_c
         self._last_saturated = sample.saturated
 

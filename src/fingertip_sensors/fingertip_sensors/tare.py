@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Sequence
+from operator import sub
 
 
 class Tare:
@@ -79,4 +80,6 @@ class Tare:
 
     def apply(self, values: Sequence[float]) -> tuple[float, ...]:
         bias = self._bias
-        return tuple(v - b for v, b in zip(values, bias, strict=True))
+        if not any(bias):
+            return tuple(values)  # untared (the usual case): subtracting zeros changes nothing
+        return tuple(map(sub, values, bias))

@@ -235,3 +235,138 @@ def test_fuzz_any_single_byte_change_is_caught(name: str, seed: int, position: i
     # XOR checks catch every single-byte change; framing bytes may take the next frame with them.
     assert frames[1] not in decoded
     assert decoded[:1] == frames[:1]
+
+
+class _ByteByByteDle:
+    """The DLE framing rules as a plain per-byte state machine: the reference the decoder (which
+    moves runs of plain bytes as slices) must agree with, frame for frame and count for count."""
+
+    def __init__(self, layout: FrameLayout) -> None:
+        self.decoder = make_decoder("dle", layout)  # for its _finish (checks and field parsing)
+        self.stats = self.decoder.stats
+        self.limit = 5 + 2 * (layout.channels + layout.with_temperature)
+        self.state = "hunt"
+        self.body = self.decoder._body  # type: ignore[attr-defined]
+        self.wire = 0
+
+    def feed(self, data: bytes) -> list[RawFrame]:
+        frames, stats, body = [], self.stats, self.body
+        for byte in data:
+            if self.state == "body":
+                self.wire += 1
+                if byte == DLE:
+                    self.state = "body_dle"
+                else:
+                    body.append(byte)
+                    if len(body) > self.limit:
+                        stats.malformed += 1
+                        stats.discard(self.wire + 2)
+                        self.state = "hunt"
+            elif self.state == "body_dle":
+                self.wire += 1
+                if byte == DLE:
+                    body.append(DLE)
+                    self.state = "body"
+                    if len(body) > self.limit:
+                        stats.malformed += 1
+                        stats.discard(self.wire + 2)
+                        self.state = "hunt"
+                elif byte == ETX:
+                    self.state = "bcc"
+                elif byte == STX:
+                    stats.malformed += 1
+                    stats.discard(self.wire, lost_framing=False)
+                    body.clear()
+                    self.wire = 0
+                    self.state = "body"
+                else:
+                    stats.malformed += 1
+                    stats.discard(self.wire + 2)
+                    self.state = "hunt"
+            elif self.state == "bcc":
+                self.decoder._body_wire = self.wire  # type: ignore[attr-defined]
+                frame = self.decoder._finish(byte)  # type: ignore[attr-defined]
+                if frame is not None:
+                    frames.append(frame)
+                self.state = "hunt"
+            elif self.state == "hunt":
+                if byte == DLE:
+                    self.state = "hunt_dle"
+                else:
+                    stats.discard(1)
+            elif byte == STX:
+                body.clear()
+                self.wire = 0
+                self.state = "body"
+            elif byte == DLE:
+                stats.discard(1)
+            else:
+                stats.discard(2)
+                self.state = "hunt"
+        return frames
+
+
+# Streams rich in framing bytes: good frames, cut frames, DLE/STX/ETX runs and random bytes.
+_dle_pieces = st.one_of(
+    st.integers(0, 30).map(lambda i: ("frame", i)),
+    st.integers(0, 30).map(lambda i: ("cut", i)),
+    st.lists(st.sampled_from([DLE, STX, ETX, 0x00, 11, 0x30]), max_size=6).map(lambda b: ("raw", bytes(b))),
+    st.binary(max_size=20).map(lambda b: ("raw", b)),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(pieces=st.lists(_dle_pieces, max_size=25), cuts=st.lists(st.integers(0, 600), max_size=6))
+def test_dle_decoder_agrees_with_the_byte_by_byte_rules(pieces: list[tuple[str, object]], cuts: list[int]) -> None:
+    layout = FrameLayout(3)
+    wire = _stream("dle", layout, _frames("dle", layout, 31, seed=5))
+    data = b""
+    for kind, value in pieces:
+        if kind == "raw":
+            data += value  # type: ignore[operator]
+        else:
+            frame = wire[value]  # type: ignore[index]
+            data += frame if kind == "frame" else frame[: len(frame) // 2]
+    reference = _ByteByByteDle(layout)
+    expected = reference.feed(data)
+    decoder = make_decoder("dle", layout)
+    got: list[RawFrame] = []
+    start = 0
+    for cut in sorted(cuts):
+        got += decoder.feed(data[start:cut])
+        start = max(start, cut)
+    got += decoder.feed(data[start:])
+    assert got == expected
+    assert decoder.stats == reference.stats
+
+
+def _lower_case_line(body: bytes) -> bytes:
+    body = body.lower()
+    check = 0
+    for byte in body:
+        check ^= byte
+    return b"$" + body + b"*%02x\r\n" % check
+
+
+@pytest.mark.parametrize(
+    ("change", "kind"),
+    [
+        (lambda line: _lower_case_line(line[1:-5]), "good"),
+        (lambda line: line[:6] + b"G" + line[7:], "malformed"),  # not a hex digit
+        (lambda line: line[:5] + line[6:11] + b"," + line[11:], "malformed"),  # a comma moved
+        (lambda line: line[:-5] + b"#" + line[-4:], "malformed"),  # no '*' before the check
+        (lambda line: line[:-2] + b"\n\n", "malformed"),  # no '\r'
+        (lambda line: line[:-4] + (b"00" if line[-4:-2] != b"00" else b"01") + line[-2:], "checksum"),
+    ],
+)
+def test_hexline_classifies_each_kind_of_bad_line(change: object, kind: str) -> None:
+    layout = FrameLayout(3, with_temperature=True)
+    frame = RawFrame(0x1234, (-1, 0x7FFFFF, -(1 << 23)), -5)
+    line = make_encoder("hexline", layout).encode(frame)
+    decoder = make_decoder("hexline", layout)
+    decoded = decoder.feed(change(line))  # type: ignore[operator]
+    stats = decoder.stats
+    assert decoded == ([frame] if kind == "good" else [])
+    assert (stats.malformed, stats.checksum_errors) == {
+        "good": (0, 0), "malformed": (1, 0), "checksum": (0, 1)
+    }[kind]

@@ -121,15 +121,6 @@ def _slip_order_equal(ref: FloatArray, test: FloatArray, window: float) -> bool:
     return bool(not np.any(decided & (np.sign(dr) != np.sign(dt))))
 
 
-def _held(result: Result, grid: FloatArray) -> BoolArray:
-    idx = np.clip(np.searchsorted(result.time, grid, side="right") - 1, 0, result.time.size - 1)
-    return np.asarray(result.stuck[idx], dtype=bool)
-
-
-def _linear(result: Result, values: FloatArray, grid: FloatArray) -> FloatArray:
-    return np.stack([np.interp(grid, result.time, values[:, i]) for i in range(values.shape[1])], axis=1)
-
-
 def _creep(stuck_ref: BoolArray, position: FloatArray) -> float:
     """Peak-to-peak motion of each end over each run of grid points where the ref holds it.
 
@@ -183,9 +174,13 @@ def compare(test: Result, reference: Result, grid: FloatArray | None = None) -> 
     else:
         gross = 0.0
 
+    # The tested result's own sample(): exact for the event-driven solver, linear between
+    # recorded steps (stick state held) for the others; fixed-step runs are recorded on steps
+    # that fall on the grid, so there it is their own value, not an interpolant.
+    sampled = test.sample(grid)
     if finite_test:
-        pos = _linear(test, test.position, grid)
-        fric = np.sum(_linear(test, test.friction, grid), axis=1)
+        pos = sampled.position
+        fric = sampled.total_friction
         fref = ref.total_friction
         scale_f = float(np.max(np.abs(fref))) or 1.0
         friction_rms = float(np.sqrt(np.mean((fric - fref) ** 2))) / scale_f
@@ -195,7 +190,7 @@ def compare(test: Result, reference: Result, grid: FloatArray | None = None) -> 
     else:
         friction_rms = trajectory = creep = math.inf
 
-    held = _held(test, grid)
+    held = sampled.stuck
     wrong = float(np.mean(held != ref.stuck))
     missing, extra = _match_events(stick_slip_events(reference.time, reference.stuck),
                                    stick_slip_events(test.time, test.stuck), window)

@@ -48,10 +48,19 @@ class ReferenceCheck:
     max_stuck_excess: float            # max (|f_stuck| - mu_s F_n) / max(mu_s F_n), > 0 is a violation
     max_direction_violation: float     # max (-sigma v) / v_drag over free ends, > 0 is a violation
     max_event_residual: float          # worst residual of the condition that ended a segment
+    max_event_time_error: float        # that residual over its rate: an event-time error [s]
     cpu_s: float
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def _time_error(residual: float, series: FloatArray, dtau: float) -> float:
+    """residual / |rate| at the segment end, the rate from the last two samples."""
+    if series.size < 2 or dtau <= 0.0:
+        return 0.0
+    rate = abs(float(series[-1] - series[-2])) / dtau
+    return residual / rate if rate > 0.0 else 0.0
 
 
 def check_reference(scene: Scene) -> ReferenceCheck:
@@ -81,6 +90,7 @@ def check_reference(scene: Scene) -> ReferenceCheck:
     stuck_excess = -math.inf
     direction = -math.inf
     event_residual = 0.0
+    event_time_error = 0.0
     segments = solver.segments
     for si, seg in enumerate(segments):
         free = np.asarray(seg.mode.free, dtype=np.int64)
@@ -141,11 +151,15 @@ def check_reference(scene: Scene) -> ReferenceCheck:
             now_free = set(int(i) for i in nxt.mode.free)
             was_free = set(int(i) for i in free)
             for i in was_free - now_free:
-                event_residual = max(event_residual, abs(float(seg_v[-1, i])) / v_scale)
+                g = abs(float(seg_v[-1, i]))
+                event_residual = max(event_residual, g / v_scale)
+                event_time_error = max(event_time_error, _time_error(g, seg_v[:, i], dtau))
             for i in now_free - was_free:
                 if lim_s[i] > 0.0:
-                    event_residual = max(event_residual,
-                                         abs(abs(float(forces[-1, i])) - lim_s[i]) / f_scale)
+                    g = abs(abs(float(forces[-1, i])) - lim_s[i])
+                    event_residual = max(event_residual, g / f_scale)
+                    event_time_error = max(event_time_error,
+                                           _time_error(g, np.abs(forces[:, i]), dtau))
         times.append(seg_t[:-1] if si + 1 < len(segments) else seg_t)
         xs.append(seg_x[:-1] if si + 1 < len(segments) else seg_x)
         vs.append(seg_v[:-1] if si + 1 < len(segments) else seg_v)
@@ -170,5 +184,6 @@ def check_reference(scene: Scene) -> ReferenceCheck:
         max_stuck_excess=stuck_excess if math.isfinite(stuck_excess) else 0.0,
         max_direction_violation=direction if math.isfinite(direction) else 0.0,
         max_event_residual=event_residual,
+        max_event_time_error=event_time_error,
         cpu_s=time.process_time() - t_start,
     )

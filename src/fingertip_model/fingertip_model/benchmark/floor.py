@@ -1,0 +1,71 @@
+"""The cost floor: one explicit step of the chain in compiled code, timed per cantilever.
+
+Semi-implicit Euler with friction ``-mu F_n sign(v)``: the least work any step of this chain
+can do (one pass over the ends, a handful of flops each, no solve). The stepper's cost per
+cantilever per step is compared with it. Compiled with numba (``cache=True``) when numba
+imports; without numba the floor is not measured (a Python loop is not a floor).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["explicit_floor_ns"]
+
+FloatArray = NDArray[np.float64]
+
+
+def _explicit_steps(u: FloatArray, v: FloatArray, m: FloatArray, kb: FloatArray, ks: float,
+                    lim: FloatArray, dt: float, s0: float, sd: float, steps: int) -> float:
+    n = u.shape[0]
+    s = s0
+    for _ in range(steps):
+        s += dt * sd
+        for i in range(n):
+            f = kb[i] * (s - u[i])
+            if i > 0:
+                f += ks * (u[i - 1] - u[i])
+            if i < n - 1:
+                f += ks * (u[i + 1] - u[i])
+            if v[i] > 0.0:
+                f -= lim[i]
+            elif v[i] < 0.0:
+                f += lim[i]
+            v[i] += dt * f / m[i]
+        for i in range(n):
+            u[i] += dt * v[i]
+    return s
+
+
+_compiled: Any = None
+
+
+def explicit_floor_ns(n: int, steps: int, *, repeats: int = 5) -> dict[str, Any] | None:
+    """Median CPU nanoseconds per cantilever per explicit step at ``n`` ends (None w/o numba)."""
+    global _compiled
+    try:
+        import numba
+    except ImportError:
+        return None
+    t0 = time.process_time()
+    if _compiled is None:
+        _compiled = numba.njit(cache=True, nogil=True)(_explicit_steps)
+    u = np.zeros(n)
+    v = np.zeros(n)
+    m = np.full(n, 3e-5)
+    kb = np.full(n, 2.0)
+    lim = np.full(n, 1e-2)
+    _compiled(u, v, m, kb, 600.0, lim, 1e-7, 0.0, 2e-3, 1)
+    compile_s = time.process_time() - t0
+    runs = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        _compiled(u, v, m, kb, 600.0, lim, 1e-7, 0.0, 2e-3, steps)
+        runs.append(time.process_time() - t0)
+    med = float(np.median(runs))
+    return {"n": n, "steps": steps, "median_s": med, "ns_per_cantilever_step": med / (n * steps) * 1e9,
+            "first_call_s": compile_s}

@@ -1,0 +1,518 @@
+"""Writers: results.json, the PNG plots and README.md, all from the report of one run."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+__all__ = ["targets", "write_all"]
+
+_AXES = [("first_slip", "max first-slip time error [s]"), ("gross_slip", "t_A error [s]"),
+         ("friction_rms", "RMS total-friction error (rel.)"), ("trajectory", "max trajectory error (rel.)"),
+         ("energy_residual", "energy residual (rel.)"), ("wrong_state", "fraction of time in wrong state"),
+         ("events", "missing + extra stick/slip events"), ("creep", "creep of held ends [m]")]
+_FLOOR = 1e-16  # where an error of exactly 0 is drawn on a log axis
+
+
+def _json_safe(obj: Any) -> Any:
+    if isinstance(obj, float):
+        if math.isnan(obj):
+            return None
+        if math.isinf(obj):
+            return "inf" if obj > 0 else "-inf"
+        return obj
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_safe(v) for v in obj]
+    if hasattr(obj, "item") and callable(obj.item):
+        return _json_safe(obj.item())
+    return obj
+
+
+def _num(x: Any) -> float:
+    if x is None:
+        return math.nan
+    if x == "inf":
+        return math.inf
+    return float(x)
+
+
+def _fmt(x: Any, digits: int = 3) -> str:
+    v = _num(x)
+    if math.isnan(v):
+        return "n/a"
+    if math.isinf(v):
+        return "inf"
+    if v == 0.0:
+        return "0"
+    return f"{v:.{digits}g}"
+
+
+def _err(cell: dict[str, Any], axis: str) -> float:
+    e = cell.get("errors") or {}
+    if axis == "events":
+        if not e:
+            return math.nan
+        return float(e["missing_events"] + e["extra_events"])
+    return _num(e.get(axis))
+
+
+def _ok_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [r for r in rows if r.get("status") == "ok" and "cpu" in r]
+
+
+def _cpu(cell: dict[str, Any]) -> float:
+    return float(cell["cpu"]["median_s"])
+
+
+def _cost_at(rows: list[dict[str, Any]], solver: str, axis: str, level: float) -> tuple[float | None, str]:
+    """CPU to reach error <= level: log-log interpolation between the two bracketing runs."""
+    pts = sorted((_cpu(r), _err(r, axis)) for r in _ok_rows(rows) if r["solver"] == solver
+                 and math.isfinite(_err(r, axis)))
+    if not pts:
+        return None, "no finished run"
+    hits = [p for p in pts if p[1] <= level]
+    if not hits:
+        best = min(pts, key=lambda p: p[1])
+        return None, f"not reached (best {best[1]:.3g} at {best[0]:.3g} s)"
+    cheapest = min(hits)
+    worse = [p for p in pts if p[0] < cheapest[0] and p[1] > level]
+    if worse and cheapest[1] > 0:
+        w = max(worse)
+        la, lb = math.log(w[1]), math.log(cheapest[1])
+        frac = (la - math.log(level)) / (la - lb) if la != lb else 1.0
+        cost = math.exp(math.log(w[0]) + frac * (math.log(cheapest[0]) - math.log(w[0])))
+        return cost, "interpolated"
+    return cheapest[0], "measured"
+
+
+def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each target of the issue with the measured figure and met / not met."""
+    out: list[dict[str, Any]] = []
+    wp = report.get("work_precision", [])
+    ref = report.get("reference", {})
+    ev = [r for r in _ok_rows(wp) if r["solver"] == "event"]
+    scipy_rows = [r for r in _ok_rows(wp) if r["solver"] in ("radau", "bdf", "lsoda")
+                  and math.isfinite(_err(r, "first_slip"))]
+    if ev and scipy_rows:
+        ev_cpu = _cpu(ev[0])
+        speedups = [(_cpu(r) / ev_cpu, r["label"], _err(r, "first_slip")) for r in scipy_rows]
+        best_scipy = min(scipy_rows, key=lambda r: _err(r, "first_slip"))
+        ev_err = _num(ref.get("check", {}).get("max_event_time_error"))
+        worst = min(speedups)
+        met = worst[0] >= 100.0 and ev_err < _err(best_scipy, "first_slip")
+        out.append({"target": "event-driven >= 100x faster than scipy solve_ivp at equal first-slip error, "
+                              "and reaches errors scipy cannot",
+                    "measured": f"event {ev_cpu:.3g} s CPU, first-slip error <= {ev_err:.2g} s (independent "
+                                f"check); scipy's smallest first-slip error {_err(best_scipy, 'first_slip'):.3g} s "
+                                f"({best_scipy['label']}, {_cpu(best_scipy):.3g} s): speed-up "
+                                f"{_cpu(best_scipy) / ev_cpu:.3g}x there; smallest speed-up over all scipy runs "
+                                f"{worst[0]:.3g}x ({worst[1]}, error {worst[2]:.3g} s)",
+                    "met": met})
+    else:
+        out.append({"target": "event-driven >= 100x faster than scipy", "measured": "not available: "
+                    "no finished event or scipy run", "met": False})
+    level = 1e-6
+    st_cost, st_note = _cost_at(wp, "stepper", "trajectory", level)
+    mj_cost, mj_note = _cost_at(wp, "mujoco", "trajectory", level)
+    if st_cost is not None and mj_cost is not None:
+        ratio = mj_cost / st_cost
+        out.append({"target": "online stepper >= 10x faster than MuJoCo at trajectory error 1e-6",
+                    "measured": f"stepper {st_cost:.3g} s ({st_note}), MuJoCo {mj_cost:.3g} s ({mj_note}): "
+                                f"{ratio:.3g}x", "met": ratio >= 10.0})
+    else:
+        # Compare at the best error both reached instead, and say so.
+        mj_rows = [r for r in _ok_rows(wp) if r["solver"] == "mujoco"]
+        detail = ""
+        if mj_rows:
+            best = min(mj_rows, key=lambda r: _err(r, "trajectory"))
+            lvl = _err(best, "trajectory")
+            c2, n2 = _cost_at(wp, "stepper", "trajectory", lvl)
+            if c2 is not None:
+                detail = (f"; at MuJoCo's best trajectory error {lvl:.3g} ({best['label']}, {_cpu(best):.3g} s) "
+                          f"the stepper needs {c2:.3g} s ({n2}): {_cpu(best) / c2:.3g}x")
+        out.append({"target": "online stepper >= 10x faster than MuJoCo at trajectory error 1e-6",
+                    "measured": f"stepper: {st_note if st_cost is None else f'{st_cost:.3g} s'}; MuJoCo: "
+                                f"{mj_note if mj_cost is None else f'{mj_cost:.3g} s'}{detail}",
+                    "met": False})
+    ex = report.get("explicit", {})
+    if ex.get("floor"):
+        r1 = ex["stepper_over_floor"]
+        out.append({"target": "stepper cost per cantilever per step within 3x of an explicit step",
+                    "measured": f"n = {ex['n']}: stepper {ex['stepper']['ns_per_cantilever_step']:.3g} ns, "
+                                f"compiled explicit floor {ex['floor']['ns_per_cantilever_step']:.3g} ns "
+                                f"({r1:.3g}x), naive explicit scheme {ex['naive']['ns_per_cantilever_step']:.3g} ns "
+                                f"({ex['stepper_over_naive']:.3g}x)", "met": r1 <= 3.0})
+    onl = report.get("online", {})
+    if "paper" in onl:
+        v = onl["paper"]["cpu_per_ms_simulated_s"]
+        out.append({"target": "stepper: paper scene, 1 ms simulated in < 20 us CPU",
+                    "measured": f"{v * 1e6:.3g} us per OnlineStepper.step at dt = 1 ms "
+                                f"(n = {onl['paper']['n']})", "met": v < 20e-6})
+    if "N_1000" in onl:
+        v = onl["N_1000"]["cpu_per_ms_simulated_s"]
+        out.append({"target": "stepper: N = 1000, 1 ms simulated in < 200 us CPU",
+                    "measured": f"{v * 1e6:.3g} us per step at dt = 1 ms (n = {onl['N_1000']['n']})",
+                    "met": v < 200e-6 and onl["N_1000"]["n"] >= 2001})
+    cg = report.get("cost_growth", {})
+    exp = cg.get("exponents", {}).get("stepper", {})
+    if exp.get("exponent") is not None:
+        out.append({"target": "stepper cost linear in N",
+                    "measured": f"fitted exponent {exp['exponent']:.3g} over n = {exp['n_range'][0]}.."
+                                f"{exp['n_range'][1]} (CPU of a {cg['duration']:g} s run at dt = 1 ms)",
+                    "met": exp["exponent"] <= 1.15})
+    mem = [m for m in cg.get("memory", []) if m["solver"] == "stepper" and m.get("status") == "ok"]
+    if mem:
+        big = max(mem, key=lambda m: m["N"])
+        peak = big["tracemalloc_peak_bytes"] / 2**20
+        rss = (big["maxrss_kib"] - big["baseline_maxrss_kib"]) / 1024
+        slope = None
+        if len(mem) >= 2:
+            import numpy as np
+
+            pts = [(m["n"], m["tracemalloc_peak_bytes"]) for m in mem if m["n"] >= 100]
+            if len(pts) >= 2:
+                slope = float(np.polyfit(np.log([p[0] for p in pts]), np.log([p[1] for p in pts]), 1)[0])
+        out.append({"target": "memory linear in N; N = 10^4 under 100 MB",
+                    "measured": f"stepper N = {big['N']} (n = {big['n']}): tracemalloc peak {peak:.3g} MiB, "
+                                f"max-RSS growth over the loaded interpreter {rss:.3g} MiB, whole process "
+                                f"{big['maxrss_kib'] / 1024:.3g} MiB; fitted memory exponent "
+                                f"{'n/a' if slope is None else f'{slope:.3g}'}",
+                    "met": big["N"] >= 10000 and peak < 100 and (slope is None or slope <= 1.15)})
+    stab = report.get("stability", {})
+    if stab:
+        bad = [r["key"] for r in stab["rows"] if not _passes(r["cells"].get("stepper", {}))]
+        out.append({"target": "online stepper has no failing cell at its default step",
+                    "measured": "failing: " + (", ".join(bad) if bad else "none")
+                                + f" (of {len(stab['rows'])} scenes)", "met": not bad})
+    return out
+
+
+def _passes(cell: dict[str, Any]) -> bool:
+    h = cell.get("health", {})
+    return cell.get("status") == "ok" and bool(h.get("finished")) and not h.get("nan") and bool(h.get("bounded"))
+
+
+def _why(cell: dict[str, Any]) -> str:
+    """One line explaining a failing cell."""
+    if cell.get("status") in ("timeout", "skipped", "error", "crashed"):
+        return str(cell.get("message", cell.get("status")))
+    h = cell.get("health", {})
+    st = cell.get("stats", {})
+    if st.get("stability_limit") and st.get("dt") and st["dt"] > st["stability_limit"]:
+        return (f"explicit step {st['dt']:.3g} s above 2/omega_max = {st['stability_limit']:.3g} s"
+                + (f"; diverged at t = {h['diverged_at']:.3g} s" if isinstance(h.get("diverged_at"), float)
+                   else ""))
+    if h.get("nan"):
+        return "NaN in the solution"
+    if not h.get("bounded"):
+        return f"blew up: max |X| = {_fmt(h.get('max_abs_position'))} m > bound {_fmt(h.get('bound'))} m"
+    if not h.get("finished"):
+        return "stopped before the end of the run"
+    return ""
+
+
+def _stability_cell(cell: dict[str, Any]) -> str:
+    if not cell:
+        return "not run"
+    if not _passes(cell):
+        return "FAIL: " + _why(cell)
+    e = cell.get("errors") or {}
+    order = "n/a" if not e else ("=" if e.get("slip_order_equal") else "≠")
+    return (f"ok, {_fmt(cell['cpu']['median_s'], 2)} s, E {_fmt(cell.get('energy_residual'), 1)}, "
+            f"order {order}")
+
+
+# ------------------------------------------------------------------ plots
+def _plots(report: dict[str, Any], out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files: list[str] = []
+    wp = _ok_rows(report.get("work_precision", []))
+    solvers = sorted({r["solver"] for r in wp})
+    check = report.get("reference", {}).get("check", {})
+
+    def draw(ax: Any, axis: str, label: str) -> None:
+        for solver in solvers:
+            pts = sorted((_cpu(r), _err(r, axis)) for r in wp if r["solver"] == solver)
+            if solver == "event":
+                # The reference's error against itself is 0 by definition; what is plotted is the
+                # independent check's bound where one exists for this axis.
+                bound = {"first_slip": check.get("max_event_time_error"),
+                         "gross_slip": check.get("max_event_time_error"),
+                         "trajectory": check.get("max_position_deviation")}.get(axis)
+                if bound is None:
+                    continue
+                pts = [(p[0], max(_num(bound), _FLOOR)) for p in pts]
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], "k*", ms=12,
+                        label="event (reference; independent check)")
+                continue
+            pts = [(c, max(e, _FLOOR)) for c, e in pts if math.isfinite(e)]
+            if pts:
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=solver)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("CPU time, median [s]")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    draw(ax, "first_slip", "max first-slip time error [s]")
+    ax.set_title("Work-precision, paper scene (3 s): first-slip times")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "work_precision_first_slip.png", dpi=110)
+    plt.close(fig)
+    files.append("work_precision_first_slip.png")
+
+    fig, axes = plt.subplots(2, 4, figsize=(18, 8))
+    for ax, (axis, label) in zip(axes.ravel(), _AXES, strict=True):
+        draw(ax, axis, label)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"Work-precision, every error axis (errors of exactly 0 drawn at {_FLOOR:g})")
+    fig.tight_layout()
+    fig.savefig(out / "work_precision_all.png", dpi=90)
+    plt.close(fig)
+    files.append("work_precision_all.png")
+
+    cg = report.get("cost_growth", {})
+    rows = _ok_rows(cg.get("rows", []))
+    if rows:
+        fig, ax = plt.subplots(figsize=(7, 5))
+        for solver in sorted({r["solver"] for r in rows}):
+            pts = sorted((r["n"], _cpu(r)) for r in rows if r["solver"] == solver)
+            e = cg.get("exponents", {}).get(solver, {}).get("exponent")
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-",
+                    label=f"{solver}" + (f" (slope {e:.2f})" if e is not None else ""))
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("cantilevers in contact n = 2N + 1")
+        ax.set_ylabel(f"CPU time of a {cg.get('duration', 0):g} s run [s]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        ax.set_title("Cost growth")
+        fig.tight_layout()
+        fig.savefig(out / "cost_growth.png", dpi=110)
+        plt.close(fig)
+        files.append("cost_growth.png")
+    return files
+
+
+# ------------------------------------------------------------------ markdown
+def _md_table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(c.replace("|", "/").replace("\n", " ") for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
+    m = report["machine"]
+    ref = report["reference"]
+    chk = ref["check"]
+    v = m["versions"]
+    parts: list[str] = []
+    parts.append("# Work-precision, cost growth and stability of the cantilever-chain solvers\n")
+    parts.append("Generated by the benchmark command; every number below was measured in that run "
+                 "(`results.json` holds all of them). Do not edit by hand: rerun.\n")
+    parts.append(f"```\n{command}\n```\n")
+    parts.append(f"- Machine: {m['cpu_model']}, {m['cores_usable']} usable cores of {m['cores_total']}, "
+                 f"{_fmt((m.get('memory_bytes') or 0) / 2**30)} GiB RAM, {m['platform']}; load average at start "
+                 f"{', '.join(_fmt(x, 2) for x in m['load_average_at_start'])}.")
+    parts.append(f"- Python {m['python']}, numpy {v.get('numpy')}, scipy {v.get('scipy')}, numba {v.get('numba')}, "
+                 f"matplotlib {v.get('matplotlib')}, mujoco {v.get('mujoco')}; Siconos: "
+                 f"{report.get('peers', {}).get('siconos', {}).get('version', 'not available')}.")
+    parts.append(f"- Run {report['date_utc'] if 'date_utc' in report else m['date_utc']}, "
+                 f"{report['elapsed_wall_s']:.0f} s wall in all.")
+    parts.append("- Timing: process CPU time (`time.process_time`), median of up to 5 runs after one excluded "
+                 "warm-up run (fewer when a run is slow: the runs are listed in results.json). The machine "
+                 "is **shared** (2 cores; other engineers' tests ran at the same time), so wall time is "
+                 "meaningless here and CPU time carries some noise from cache and memory contention. BLAS "
+                 "threads are pinned to 1.")
+    s = report["scene"]
+    parts.append(f"- Scene: the shipped paper scene (r = {s['radius']:g} m, d_n = {s['depth']:g} m, "
+                 f"l0 = {s['l0']:g} m, E = {s['youngs_modulus']:g} Pa, density {s['density']:g} kg/m^3 "
+                 f"(assumed), mu = {s['mu_k']:.6g} (calibrated), v = {s['velocity']:g} m/s, "
+                 f"{s['duration']:g} s), 13 cantilevers.\n")
+
+    parts.append("## Reference and its independent confirmation\n")
+    parts.append(f"The reference is the event-driven solver (exact between events, event location to "
+                 f"1e-13 s; it has no tolerance to tighten). CPU {ref['cpu']['median_s']:.3g} s. t_A = "
+                 f"{_fmt(ref['gross_slip_time'], 15)} s; slip order (k) {ref['slip_order']}; energy residual "
+                 f"{_fmt(ref['energy_residual'])}.\n")
+    parts.append("Independent check (`benchmark/verify.py`): the run is re-integrated from t = 0 with the "
+                 "matrix exponential of the augmented system (Padé scaling-and-squaring, not the "
+                 "reference's eigendecomposition), taking only the reference's discrete decisions, and "
+                 "every stick/slip condition is re-checked on a grid of 1/8 of the shortest period:\n")
+    parts.append(_md_table(["figure", "value"], [
+        ["segments / check samples", f"{chk['segments']} / {chk['samples']}"],
+        ["max position deviation / max |X|", _fmt(chk["max_position_deviation"])],
+        ["max velocity deviation / (v + max |V|)", _fmt(chk["max_velocity_deviation"])],
+        ["stuck end over its limit (rel. to max mu F_n; > 0 is a violation)", _fmt(chk["max_stuck_excess"])],
+        ["free end against its slip direction (rel. to v)", _fmt(chk["max_direction_violation"])],
+        ["residual of the condition ending each segment", _fmt(chk["max_event_residual"])],
+        ["event-time error estimate (residual / rate) [s]", _fmt(chk["max_event_time_error"])],
+        ["reference vs itself through the harness (all measures)",
+         "all 0" if all((x in (0, 0.0, True) or k == "energy_residual")
+                        for k, x in ref["self_errors"].items()) else json.dumps(ref["self_errors"])],
+    ]))
+    parts.append("")
+
+    parts.append("## Targets of the issue\n")
+    parts.append(_md_table(["target", "measured", "met"],
+                           [[t["target"], t["measured"], "met" if t["met"] else "**not met**"]
+                            for t in report["targets"]]))
+    parts.append("")
+
+    parts.append("## Work-precision (paper scene)\n")
+    if "work_precision_first_slip.png" in files:
+        parts.append("![work-precision, first-slip times](work_precision_first_slip.png)\n")
+        parts.append("All error axes: [work_precision_all.png](work_precision_all.png). The event solver's "
+                     "point is its independent check's bound (its error against itself is 0 by "
+                     "definition).\n")
+    parts.append("Errors against the reference on a fixed grid of "
+                 f"{ref['grid_points']} points (first-slip and t_A absolute, others relative; E: energy "
+                 "residual max|W - ΔE - D| / max|W| of the solver's own bookkeeping; events: missing/extra "
+                 "stick-slip transitions; wrong: fraction of (time, end) in the wrong state; creep: "
+                 "largest motion of an end the reference holds).\n")
+    rows: list[list[str]] = []
+    for r in report["work_precision"]:
+        if r.get("status") != "ok":
+            rows.append([r["label"], "—", r.get("message", r.get("status", "")), "", "", "", "", "", "", ""])
+            continue
+        e = r.get("errors", {})
+        h = r.get("health", {})
+        flag = "" if (h.get("finished") and not h.get("nan") and h.get("bounded")) else " (FAIL: " + _why(r) + ")"
+        nruns = len(r["cpu"].get("runs_s", [])) or 1
+        rows.append([r["label"] + flag, f"{_fmt(r['cpu']['median_s'])} ({nruns})", _fmt(e.get("first_slip")),
+                     _fmt(e.get("gross_slip")), _fmt(e.get("friction_rms")), _fmt(e.get("trajectory")),
+                     _fmt(e.get("energy_residual")),
+                     f"{e.get('missing_events')}/{e.get('extra_events')}", _fmt(e.get("wrong_state")),
+                     _fmt(e.get("creep"))])
+    parts.append(_md_table(["solver / setting", "CPU s (runs)", "first slip [s]", "t_A [s]", "friction RMS",
+                            "trajectory", "E", "events miss/extra", "wrong", "creep [m]"], rows))
+    parts.append("")
+
+    parts.append("## Online stepper: CPU per step, compile time, cost per cantilever\n")
+    onl = report.get("online", {})
+    parts.append(_md_table(["chain", "n", "CPU per OnlineStepper.step (dt = 1 ms) [us]", "first call [s]"],
+                           [[k, str(v["n"]), _fmt(v["cpu_per_step_s"] * 1e6), _fmt(v["first_call_s"])]
+                            for k, v in onl.items()]))
+    comp = report.get("compile", {})
+    if comp:
+        parts.append(f"\nnumba, fresh interpreter: compile with an empty cache {_fmt(comp.get('compile_s'))} s, "
+                     f"load from the cache {_fmt(comp.get('cached_s'))} s (backend {comp.get('backend')}). "
+                     "These are excluded from every timing above (warm-up).\n")
+    ex = report.get("explicit", {})
+    if ex:
+        fl = ex.get("floor") or {}
+        parts.append(f"\nPer cantilever per step at n = {ex['n']} ({ex['steps']} steps, no recording): stepper "
+                     f"{_fmt(ex['stepper']['ns_per_cantilever_step'])} ns; naive explicit scheme "
+                     f"{_fmt(ex['naive']['ns_per_cantilever_step'])} ns; compiled explicit floor "
+                     f"(`benchmark/floor.py`) {_fmt(fl.get('ns_per_cantilever_step'))} ns.\n")
+
+    cg = report.get("cost_growth")
+    if cg:
+        parts.append("## Cost growth\n")
+        parts.append(f"Chains refined from the paper's fingertip (l0 = dr = dr0 = a / N, mu scaled so slip "
+                     f"still happens), a {cg['duration']:g} s drag each; CPU median. Exponent: least-squares "
+                     "slope of log CPU on log n over the points of at least 1 ms.\n")
+        if "cost_growth.png" in files:
+            parts.append("![cost growth](cost_growth.png)\n")
+        ns = sorted({r["N"] for r in cg["rows"]})
+        solvers = list(dict.fromkeys(r["solver"] for r in cg["rows"]))
+        table = []
+        for solver in solvers:
+            line = [solver]
+            for big_n in ns:
+                cell = next((r for r in cg["rows"] if r["solver"] == solver and r["N"] == big_n), None)
+                if cell is None:
+                    line.append("")
+                elif cell.get("status") == "ok":
+                    line.append(_fmt(cell["cpu"]["median_s"]))
+                else:
+                    line.append(cell.get("message", cell.get("status", "")))
+            ex_ = cg["exponents"].get(solver, {}).get("exponent")
+            line.append(_fmt(ex_) if ex_ is not None else "n/a")
+            table.append(line)
+        parts.append(_md_table(["solver"] + [f"N={x} (n={2 * x + 1})" for x in ns] + ["exponent"], table))
+        mem = cg.get("memory", [])
+        if mem:
+            parts.append("\nPeak memory of one run, each in a fresh interpreter (tracemalloc: allocations during "
+                         "the call; RSS: whole-process max RSS, and its growth over the interpreter with "
+                         "everything imported and the kernels loaded):\n")
+            parts.append(_md_table(["solver", "N", "n", "tracemalloc peak [MiB]", "max RSS [MiB]",
+                                    "RSS growth [MiB]"],
+                                   [[m["solver"], str(m["N"]), str(m["n"]),
+                                     _fmt(m["tracemalloc_peak_bytes"] / 2**20) if m.get("status") == "ok" else m.get("message", ""),
+                                     _fmt(m["maxrss_kib"] / 1024) if m.get("status") == "ok" else "",
+                                     _fmt((m["maxrss_kib"] - m["baseline_maxrss_kib"]) / 1024)
+                                     if m.get("status") == "ok" else ""] for m in mem]))
+        parts.append("")
+
+    stab = report.get("stability")
+    if stab:
+        parts.append("## Stability matrix\n")
+        parts.append(f"Each solver at its default setting, CPU capped at {stab['cap_s']:g} s wall per cell "
+                     "(one run, no repeat). Cell: ok (finished, no NaN, max |X| within 10x (drag travel + l0)), "
+                     "CPU s, energy residual E, order of first slip equal (=) or not (≠) to the reference "
+                     "(ends slipping within 0.1 % of the run of each other count as ties); FAIL with the reason "
+                     "otherwise.\n")
+        cols = list(dict.fromkeys(k for r in stab["rows"] for k in r["cells"]))
+        table = [[f"{r['key']} (n={r['n']})", r["stresses"]] + [_stability_cell(r["cells"].get(c, {})) for c in cols]
+                 for r in stab["rows"]]
+        parts.append(_md_table(["scene", "what it stresses"] + cols, table))
+        parts.append("\nReference per scene: " + "; ".join(f"{r['key']}: {r['reference']}" for r in stab["rows"])
+                     + "\n")
+
+    peers = report.get("peers", {})
+    parts.append("## Peers and their settings\n")
+    mj = peers.get("mujoco", {})
+    if mj.get("available"):
+        parts.append(f"- MuJoCo {mj['version']} ({mj['pin']}{', installed by this run' if mj.get('installed_now') else ''}): "
+                     "free ends on slide joints, bending and link springs as fixed tendons with stiffness, "
+                     "`frictionloss = mu F_n`, the base a slide joint with armature 1e12 started at v. "
+                     f"Settings that make the comparison fair: {json.dumps(mj['settings'])} (solreffriction's time "
+                     "constant is 2 timesteps, the minimum MuJoCo accepts; impedance 0.9999, the maximum; noslip "
+                     "post-solver on). Without them (the row 'default friction') stiction does not hold. Timed "
+                     "runs step in C (`mj_step(nstep)`); the accuracy run reads the stick state after every "
+                     "step (`efc_state`, QUADRATIC = inside the friction bound) on the same deterministic "
+                     "trajectory.")
+    else:
+        parts.append(f"- MuJoCo: not available: {mj.get('message', 'not tried')}")
+    sc = peers.get("siconos", {})
+    if sc.get("available"):
+        parts.append(f"- Siconos ({sc['version']}), system Python in a subprocess: LagrangianLinearTIDS, "
+                     "MoreauJeanOSI(theta), one LagrangianLinearTIR + RelayNSL per end with bounds ±h mu F_n "
+                     "(impulses), Relay one-step problem with Lemke. CPU is the worker's stepping loop "
+                     "(Python drives each step, as Siconos' Python users do).")
+    else:
+        parts.append(f"- Siconos: not available: {sc.get('message', 'not tried')}")
+    parts.append("- scipy `solve_ivp` (Radau, BDF, LSODA) with events: the model's `radau`/`bdf`/`lsoda` "
+                 "solvers, rows above.\n")
+    fails = [(r["label"], _why(r)) for r in report.get("work_precision", []) if not _passes(r)]
+    if stab:
+        for r in stab["rows"]:
+            for c, cell in r["cells"].items():
+                if not _passes(cell):
+                    fails.append((f"{r['key']} / {c}", _why(cell)))
+    parts.append("## Every failure, explained\n")
+    parts.append("\n".join(f"- {a}: {b}" for a, b in fails) if fails else "None.")
+    parts.append("")
+    return "\n".join(parts) + "\n"
+
+
+def write_all(report: dict[str, Any], out: Path, command: str) -> list[str]:
+    """Write results.json, the plots and README.md into ``out``; return the file names."""
+    out.mkdir(parents=True, exist_ok=True)
+    report["targets"] = targets(report)
+    files = _plots(report, out)
+    (out / "results.json").write_text(json.dumps(_json_safe(report), indent=1, sort_keys=True) + "\n",
+                                      encoding="utf-8")
+    (out / "README.md").write_text(_readme(report, files, command), encoding="utf-8")
+    return ["results.json", "README.md", *files]

@@ -1,0 +1,552 @@
+"""The benchmark run: reference check, work-precision, online cost, cost growth, stability, peers.
+
+Everything reported is measured here, in this run; nothing is carried over from elsewhere.
+A cell that could not run says why ("timed out after X s", the error message, "not
+available: ..."), and never holds a number it did not measure.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fingertip_model import simulate
+from fingertip_model.benchmark import harness
+from fingertip_model.benchmark.floor import explicit_floor_ns
+from fingertip_model.benchmark.measures import Errors, compare, default_grid
+from fingertip_model.benchmark.scenes import BenchScene, cost_growth_scene, paper_scene, stability_scenes
+from fingertip_model.chain import Chain
+from fingertip_model.result import Result
+from fingertip_model.scene import Scene
+
+__all__ = ["Config", "run_benchmark"]
+
+
+@dataclass(frozen=True)
+class Config:
+    """What to run. ``quick`` is the reduced run of the test (few points, small N)."""
+
+    quick: bool = False
+    peers: bool = True
+    stability: bool = True
+    growth: bool = True
+    log: Callable[[str], None] = print
+    solvers: tuple[str, ...] = ("event", "stepper", "naive", "radau", "bdf", "lsoda", "quasistatic")
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class _Timeout(Exception):
+    pass
+
+
+@contextmanager
+def _alarm(seconds: float) -> Iterator[None]:
+    """Interrupt in-process Python code after ``seconds`` (for results that must stay here)."""
+    def handler(signum: int, frame: object) -> None:
+        raise _Timeout(f"timed out after {seconds:g} s")
+
+    old = signal.signal(signal.SIGALRM, handler)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, old)
+
+
+def _scene_fields(scene: Scene) -> dict[str, Any]:
+    import dataclasses
+
+    return {f.name: getattr(scene, f.name) for f in dataclasses.fields(scene)}
+
+
+def _health(result: Result, scene: Scene) -> dict[str, Any]:
+    """Finished, NaN-free and bounded, judged from the result itself."""
+    finite = bool(np.all(np.isfinite(result.position)) and np.all(np.isfinite(result.friction)))
+    finished = bool(result.time.size and result.time[-1] >= scene.duration * (1 - 1e-9) - 1e-12
+                    and not (isinstance(result.stats.get("diverged_at"), float)
+                             and math.isfinite(result.stats["diverged_at"])))
+    travel = float(np.max(np.abs(result.base_position))) if result.base_position.size else 0.0
+    bound = 10.0 * (travel + scene.l0)
+    peak = float(np.nanmax(np.abs(result.position))) if np.any(np.isfinite(result.position)) else math.inf
+    return {"finished": finished, "nan": not finite, "bounded": finite and peak <= bound,
+            "max_abs_position": peak if math.isfinite(peak) else None, "bound": bound,
+            "diverged_at": result.stats.get("diverged_at")}
+
+
+def _small_stats(stats: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in stats.items() if isinstance(v, int | float | str | bool)
+            and not (isinstance(v, float) and not math.isfinite(v))}
+
+
+def _measure_model_solver(scene: Scene, solver: str, options: dict[str, Any], reference: Result | None,
+                          grid: np.ndarray, budget_s: float, repeats: int) -> dict[str, Any]:
+    """Body of one cell, run in a forked child."""
+    timing, result = harness.time_cpu(lambda: simulate(scene, solver=solver, **options),
+                                      repeats=repeats, budget_s=budget_s)
+    out: dict[str, Any] = {"cpu": timing.to_json(), "health": _health(result, scene),
+                           "stats": _small_stats(result.stats),
+                           "gross_slip_time": None if math.isnan(result.gross_slip_time)
+                           else result.gross_slip_time,
+                           "energy_residual": result.energy.relative_residual}
+    if reference is not None:
+        out["errors"] = compare(result, reference, grid).to_json()
+    return out
+
+
+def _cell(label: str, fn: Callable[[], dict[str, Any]], cap_s: float) -> dict[str, Any]:
+    outcome = harness.isolated(fn, cap_s)
+    cell: dict[str, Any] = {"label": label, "status": outcome.status, "wall_s": outcome.wall_s}
+    if outcome.status == "ok":
+        cell.update(outcome.value)
+    else:
+        cell["message"] = outcome.message.strip().splitlines()[0] if outcome.message else outcome.status
+        cell["detail"] = outcome.message
+    return cell
+
+
+# ---------------------------------------------------------------- reference
+def _reference(scene: Scene, cap_s: float) -> tuple[Result | None, str]:
+    try:
+        with _alarm(cap_s):
+            return simulate(scene, solver="event"), "event"
+    except _Timeout as exc:
+        return None, f"event solver: {exc}"
+    except Exception as exc:
+        return None, f"event solver: {type(exc).__name__}: {exc}"
+
+
+def _fallback_reference(scene: Scene, cap_s: float, dt: float) -> tuple[Result | None, str]:
+    try:
+        with _alarm(cap_s):
+            return simulate(scene, solver="stepper", dt=dt), f"stepper dt={dt:g} s"
+    except _Timeout as exc:
+        return None, f"stepper dt={dt:g}: {exc}"
+    except Exception as exc:
+        return None, f"stepper: {type(exc).__name__}: {exc}"
+
+
+# ---------------------------------------------------------------- sections
+def _work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarray,
+                    peers: dict[str, Any]) -> list[dict[str, Any]]:
+    q = cfg.quick
+    plan: list[tuple[str, dict[str, Any]]] = [("event", {})]
+    steps = [1e-3, 1e-4] if q else [1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6]
+    plan += [("stepper", {"dt": dt}) for dt in steps]
+    naive = [1e-4] if q else [2e-4, 1e-4, 3e-5, 1e-5, 3e-6]
+    plan += [("naive", {"dt": dt}) for dt in naive]
+    tols = [1e-4] if q else [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
+    for method in ("radau", "bdf", "lsoda"):
+        plan += [(method, {"rtol": rt}) for rt in tols]
+    plan.append(("quasistatic", {}))
+    cap = 20.0 if q else 60.0
+    budget = 1.0 if q else 6.0
+    repeats = 2 if q else 5
+    rows: list[dict[str, Any]] = []
+    given_up: dict[str, str] = {}
+    for solver, options in plan:
+        if solver not in cfg.solvers:
+            continue
+        label = solver + "".join(f" {k}={v:g}" for k, v in options.items())
+        if solver in given_up:
+            rows.append({"solver": solver, "options": options, "label": label, "status": "skipped",
+                         "message": given_up[solver]})
+            continue
+        cfg.log(f"  work-precision: {label}")
+        cell = _cell(label, lambda s=solver, o=options: _measure_model_solver(  # type: ignore[misc]
+            scene, s, o, reference, grid, budget, repeats), cap)
+        cell.update({"solver": solver, "options": options})
+        rows.append(cell)
+        if cell["status"] == "timeout":
+            given_up[solver] = f"not run: a looser setting already {cell['message']}"
+    rows += _peer_work_precision(cfg, scene, reference, grid, peers)
+    return rows
+
+
+def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarray,
+                         peers: dict[str, Any]) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = []
+    if not cfg.peers:
+        return rows
+    q = cfg.quick
+    if peers.get("mujoco", {}).get("available"):
+        from fingertip_model.benchmark.peer_mujoco import MujocoSettings, solve_mujoco
+
+        steps = [1e-4] if q else [1e-4, 3e-5, 1e-5, 4e-6]
+        for dt in steps:
+            settings = MujocoSettings(timestep=dt)
+            label = f"mujoco dt={dt:g}"
+            cfg.log(f"  work-precision: {label}")
+
+            def body(st: MujocoSettings = settings) -> dict[str, Any]:
+                timing, _ = harness.time_cpu(lambda: solve_mujoco(scene, st), repeats=3,
+                                             budget_s=1.0 if q else 8.0)
+                accurate = solve_mujoco(scene, st, per_step_states=True)
+                return {"cpu": timing.to_json(), "health": _health(accurate, scene),
+                        "errors": compare(accurate, reference, grid).to_json(),
+                        "stats": _small_stats(accurate.stats), "settings": st.to_json(),
+                        "gross_slip_time": None if math.isnan(accurate.gross_slip_time)
+                        else accurate.gross_slip_time}
+
+            cell = _cell(label, body, 30.0 if q else 120.0)
+            cell.update({"solver": "mujoco", "options": {"dt": dt}})
+            rows.append(cell)
+        # The default friction settings, to show what they do to stiction.
+        if not q:
+            loose = MujocoSettings(timestep=1e-4, noslip_iterations=0, solreffriction=(0.02, 1.0),
+                                   solimpfriction=(0.9, 0.95, 0.001, 0.5, 2.0))
+            label = "mujoco dt=0.0001 default friction (no noslip, solref 0.02)"
+            cfg.log(f"  work-precision: {label}")
+
+            def loose_body() -> dict[str, Any]:
+                timing, _ = harness.time_cpu(lambda: solve_mujoco(scene, loose), repeats=3, budget_s=4.0)
+                accurate = solve_mujoco(scene, loose, per_step_states=True)
+                return {"cpu": timing.to_json(), "health": _health(accurate, scene),
+                        "errors": compare(accurate, reference, grid).to_json(),
+                        "settings": loose.to_json()}
+
+            cell = _cell(label, loose_body, 120.0)
+            cell.update({"solver": "mujoco-default-friction", "options": {"dt": 1e-4}})
+            rows.append(cell)
+    if peers.get("siconos", {}).get("available"):
+        from fingertip_model.benchmark.peer_siconos import solve_siconos
+
+        plan = [(1e-3, 1.0)] if q else [(1e-3, 1.0), (1e-3, 0.5), (3e-4, 1.0), (1e-4, 1.0)]
+        for dt, theta in plan:
+            label = f"siconos dt={dt:g} theta={theta:g}"
+            cfg.log(f"  work-precision: {label}")
+            short = scene.replace(duration=min(scene.duration, 0.2)) if q else scene
+            try:
+                result, cpu = solve_siconos(short, dt=dt, theta=theta, timeout_s=60.0 if q else 150.0)
+            except Exception as exc:
+                rows.append({"solver": "siconos", "options": {"dt": dt, "theta": theta}, "label": label,
+                             "status": "error", "message": f"{type(exc).__name__}: {exc}"})
+                continue
+            ref = reference if not q else reference
+            rows.append({"solver": "siconos", "options": {"dt": dt, "theta": theta}, "label": label,
+                         "status": "ok", "cpu": {"median_s": cpu, "runs_s": [cpu], "warmup_s": 0.0},
+                         "health": _health(result, short),
+                         "errors": compare(result, ref, grid).to_json(),
+                         "stats": _small_stats(result.stats),
+                         "gross_slip_time": None if math.isnan(result.gross_slip_time)
+                         else result.gross_slip_time})
+    return rows
+
+
+def _online_cost(cfg: Config) -> dict[str, Any]:
+    """CPU per call of OnlineStepper.step (the online node's path) and of the compiled run."""
+    from fingertip_model.stepper import OnlineStepper
+
+    out: dict[str, Any] = {}
+    cases = [("paper", paper_scene())]
+    cases.append(("N_1000", cost_growth_scene(1000 if not cfg.quick else 50, 1.0)))
+    for key, scene in cases:
+        chain = Chain.from_scene(scene)
+        dt = 1e-3
+        steps = 500 if cfg.quick else 3000
+        motion = scene.base_motion()
+        t = (np.arange(steps) + 1) * dt
+        s = motion.position(t)
+        sd = motion.velocity(t)
+        t0 = time.process_time()
+        warm = OnlineStepper(chain, dt)
+        warm.step(float(s[0]), float(sd[0]))
+        first_call = time.process_time() - t0
+        runs = []
+        for _ in range(3 if cfg.quick else 5):
+            stepper = OnlineStepper(chain, dt)
+            t0 = time.process_time()
+            for j in range(steps):
+                stepper.step(float(s[j]), float(sd[j]))
+            runs.append((time.process_time() - t0) / steps)
+        out[key] = {"n": chain.n, "dt": dt, "steps": steps, "cpu_per_step_s": float(np.median(runs)),
+                    "runs_per_step_s": runs, "first_call_s": first_call,
+                    "cpu_per_ms_simulated_s": float(np.median(runs)) * (1e-3 / dt)}
+    return out
+
+
+def _compile_time(cfg: Config) -> dict[str, Any]:
+    """numba's compile time (empty cache) and cache-load time, each in a fresh interpreter."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    code = ("import time; t0=time.process_time(); from fingertip_model.stepper import OnlineStepper;"
+            "from fingertip_model.chain import Chain; from fingertip_model.scene import load_scene;"
+            "c=Chain.from_scene(load_scene('paper')); t1=time.process_time(); s=OnlineStepper(c, 1e-3);"
+            "s.step(2e-6, 2e-3); print(time.process_time()-t1, s.backend)")
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory(prefix="fingertip-numba-") as tmp:
+        for key, env_extra in (("compile_s", {"NUMBA_CACHE_DIR": tmp}), ("cached_s", {"NUMBA_CACHE_DIR": tmp})):
+            env = {**os.environ, **env_extra}
+            proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                  env=env, timeout=120, check=False)
+            if proc.returncode == 0:
+                value, backend = proc.stdout.split()[-2:]
+                out[key] = float(value)
+                out["backend"] = backend
+            else:
+                out[key] = None
+                out[f"{key}_error"] = (proc.stderr.strip().splitlines() or ["failed"])[-1]
+    return out
+
+
+def _cost_growth(cfg: Config) -> dict[str, Any]:
+    q = cfg.quick
+    ns = [6, 50] if q else [6, 50, 500, 1000, 5000, 10000]
+    duration = 0.05 if q else 0.2
+    plan: list[tuple[str, dict[str, Any]]] = [
+        ("stepper", {"dt": 1e-3}), ("event", {}), ("quasistatic", {}),
+        ("naive", {"dt": "half_limit"}), ("radau", {"rtol": 1e-6}), ("bdf", {"rtol": 1e-6}),
+        ("lsoda", {"rtol": 1e-6})]
+    cap = 20.0 if q else 45.0
+    rows: list[dict[str, Any]] = []
+    stopped: dict[str, str] = {}
+    for big_n in ns:
+        scene = cost_growth_scene(big_n, duration)
+        chain = Chain.from_scene(scene)
+        for solver, options in plan:
+            if solver not in cfg.solvers:
+                continue
+            opts = dict(options)
+            if opts.get("dt") == "half_limit":
+                from fingertip_model.solvers.naive import stability_limit
+
+                opts["dt"] = 0.5 * stability_limit(chain)
+            row: dict[str, Any] = {"solver": solver, "N": big_n, "n": chain.n, "options": opts,
+                                   "duration": duration}
+            if solver in stopped:
+                row.update({"status": "skipped", "message": stopped[solver]})
+                rows.append(row)
+                continue
+            cfg.log(f"  cost growth: {solver} N={big_n}")
+            cell = _cell(f"{solver} N={big_n}", lambda s=solver, o=opts, sc=scene: _measure_model_solver(  # type: ignore[misc]
+                sc, s, o, None, np.zeros(0), 2.0 if not q else 0.5, 3), cap)
+            row.update(cell)
+            rows.append(row)
+            if cell["status"] != "ok":
+                stopped[solver] = f"not run: N={big_n} {cell.get('message', cell['status'])}"
+            elif cell["cpu"]["median_s"] > cap / 6:
+                stopped[solver] = (f"not run: N={big_n} took {cell['cpu']['median_s']:.3g} s CPU; the "
+                                   f"next N would exceed the {cap:g} s cap")
+    return {"rows": rows, "duration": duration, "exponents": _exponents(rows),
+            "memory": _memory(cfg, ns, duration, rows)}
+
+
+def _exponents(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Least-squares slope of log CPU against log n, per solver (points with CPU >= 1 ms)."""
+    out: dict[str, Any] = {}
+    for solver in sorted({r["solver"] for r in rows}):
+        pts = [(r["n"], r["cpu"]["median_s"]) for r in rows
+               if r["solver"] == solver and r.get("status") == "ok" and r["cpu"]["median_s"] >= 1e-3]
+        if len(pts) < 2:
+            out[solver] = {"exponent": None, "points": len(pts)}
+            continue
+        x = np.log([p[0] for p in pts])
+        y = np.log([p[1] for p in pts])
+        slope, _ = np.polyfit(x, y, 1)
+        out[solver] = {"exponent": float(slope), "points": len(pts),
+                       "n_range": [int(min(p[0] for p in pts)), int(max(p[0] for p in pts))]}
+    return out
+
+
+def _memory(cfg: Config, ns: list[int], duration: float, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    out: list[dict[str, Any]] = []
+    ran = {(r["solver"], r["N"]) for r in rows if r.get("status") == "ok"}
+    for solver, options in (("stepper", {"dt": 1e-3}), ("event", {}), ("quasistatic", {})):
+        for big_n in ns:
+            if (solver, big_n) not in ran:
+                continue
+            cfg.log(f"  memory: {solver} N={big_n}")
+            scene = cost_growth_scene(big_n, duration)
+            mem = harness.peak_memory(_scene_fields(scene), solver, options, 120.0)
+            out.append({"solver": solver, "N": big_n, "n": 2 * big_n + 1, **mem})
+    return out
+
+
+def _explicit_comparison(cfg: Config) -> dict[str, Any]:
+    """Stepper vs the explicit floor kernel and the naive scheme, per cantilever per step."""
+    big_n = 50 if cfg.quick else 5000
+    steps = 20 if cfg.quick else 200
+    scene = cost_growth_scene(big_n, 1.0)
+    chain = Chain.from_scene(scene)
+    n = chain.n
+    out: dict[str, Any] = {"N": big_n, "n": n, "steps": steps}
+    floor = explicit_floor_ns(n, steps)
+    out["floor"] = floor
+    for solver, dt in (("stepper", 1e-3), ("naive", 1e-7)):
+        sc = scene.replace(duration=steps * dt)
+        timing, _ = harness.time_cpu(
+            lambda s=solver, d=dt, x=sc: simulate(x, solver=s, dt=d, record_every=steps),  # type: ignore[misc]
+            repeats=5, budget_s=5.0)
+        out[solver] = {"dt": dt, "median_s": timing.median,
+                       "ns_per_cantilever_step": timing.median / (n * steps) * 1e9}
+    if floor is not None:
+        out["stepper_over_floor"] = out["stepper"]["ns_per_cantilever_step"] / floor["ns_per_cantilever_step"]
+    out["stepper_over_naive"] = (out["stepper"]["ns_per_cantilever_step"]
+                                 / out["naive"]["ns_per_cantilever_step"])
+    return out
+
+
+def _stability(cfg: Config, peers: dict[str, Any]) -> dict[str, Any]:
+    q = cfg.quick
+    scenes = stability_scenes(include_large=not q)
+    if q:
+        keep = {"paper", "stiffness_1e8", "mu_0", "depth_tiny"}
+        scenes = [b for b in scenes if b.key in keep]
+    solvers: list[tuple[str, str, dict[str, Any]]] = [
+        ("event", "event", {}), ("stepper", "stepper (default dt=1e-3)", {}),
+        ("naive", "naive (default dt=1e-5)", {}), ("radau", "radau (default rtol=1e-8)", {}),
+        ("bdf", "bdf (default rtol)", {}), ("lsoda", "lsoda (default rtol)", {}),
+        ("quasistatic", "quasistatic", {})]
+    solvers = [s for s in solvers if s[0] in cfg.solvers]
+    cap = 8.0 if q else 20.0
+    ref_cap = 20.0 if q else 60.0
+    rows: list[dict[str, Any]] = []
+    for bench in scenes:
+        cfg.log(f"  stability: {bench.key}")
+        scene = bench.scene
+        grid = default_grid(scene.duration, 601 if q else 2001)
+        reference, ref_label = _reference(scene, ref_cap)
+        ref_note = ref_label
+        if reference is None:
+            reference, fallback = _fallback_reference(scene, ref_cap, 1e-5 if Chain.from_scene(scene).n < 500
+                                                      else 1e-4)
+            ref_note = f"{ref_label}; reference: {fallback}" if reference is not None else \
+                f"{ref_label}; no reference ({fallback})"
+        row: dict[str, Any] = {"key": bench.key, "stresses": bench.stresses, "n": Chain.from_scene(scene).n,
+                               "reference": ref_note, "cells": {}}
+        for solver, label, options in solvers:
+            cell = _cell(label, lambda s=solver, o=options: _measure_model_solver(  # type: ignore[misc]
+                scene, s, o, reference, grid, 0.5, 1), cap)
+            row["cells"][solver] = cell
+        if cfg.peers:
+            row["cells"].update(_stability_peers(cfg, bench, reference, grid, peers, cap))
+        rows.append(row)
+    return {"rows": rows, "cap_s": cap}
+
+
+def _stability_peers(cfg: Config, bench: BenchScene, reference: Result | None, grid: np.ndarray,
+                     peers: dict[str, Any], cap: float) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    scene = bench.scene
+    if peers.get("mujoco", {}).get("available"):
+        from fingertip_model.benchmark.peer_mujoco import MujocoSettings, solve_mujoco
+
+        st = MujocoSettings(timestep=1e-4)
+
+        def body() -> dict[str, Any]:
+            timing, result = harness.time_cpu(lambda: solve_mujoco(scene, st), repeats=1, budget_s=0.5,
+                                              warmup=False)
+            cell: dict[str, Any] = {"cpu": timing.to_json(), "health": _health(result, scene),
+                                    "energy_residual": result.energy.relative_residual}
+            if reference is not None:
+                cell["errors"] = compare(result, reference, grid).to_json()
+            return cell
+
+        out["mujoco"] = _cell("mujoco dt=1e-4", body, cap)
+    if peers.get("siconos", {}).get("available"):
+        from fingertip_model.benchmark.peer_siconos import solve_siconos
+
+        if Chain.from_scene(scene).n > 200:
+            out["siconos"] = {"status": "skipped", "message": "not run: n > 200 (Python loop over "
+                              "steps and a dense relay problem; over the cell cap)"}
+        else:
+            try:
+                result, cpu = solve_siconos(scene, dt=1e-3 * min(1.0, scene.duration / 3.0), theta=1.0,
+                                            timeout_s=cap)
+                cell: dict[str, Any] = {"status": "ok", "cpu": {"median_s": cpu, "runs_s": [cpu]},
+                                        "health": _health(result, scene),
+                                        "energy_residual": result.energy.relative_residual}
+                if reference is not None:
+                    cell["errors"] = compare(result, reference, grid).to_json()
+                out["siconos"] = cell
+            except Exception as exc:
+                msg = f"timed out after {cap:g} s" if "Timeout" in type(exc).__name__ else \
+                    f"{type(exc).__name__}: {exc}"
+                out["siconos"] = {"status": "timeout" if "Timeout" in type(exc).__name__ else "error",
+                                  "message": msg}
+    return out
+
+
+def run_benchmark(cfg: Config) -> dict[str, Any]:
+    """Run every section and return the JSON-ready report."""
+    from fingertip_model.benchmark.peers import prepare_peers
+    from fingertip_model.benchmark.verify import check_reference
+
+    t_start = time.perf_counter()
+    cpu_start = time.process_time()
+    report: dict[str, Any] = {"machine": harness.machine(), "quick": cfg.quick}
+    cfg.log("peers ...")
+    peers = prepare_peers(install=cfg.extra.get("install", True), log=cfg.log) if cfg.peers else {}
+    report["peers"] = peers
+    scene = paper_scene()
+    if cfg.quick:
+        scene = scene.replace(duration=0.5)
+    report["scene"] = _scene_fields(scene)
+    cfg.log("reference ...")
+    # Warm every compiled kernel once here so forked cells inherit them.
+    for solver in ("stepper", "naive"):
+        if solver in cfg.solvers:
+            simulate(scene.replace(duration=2e-3), solver=solver, dt=1e-3 if solver == "stepper" else 1e-4)
+    ref_timing, reference = harness.time_cpu(lambda: simulate(scene, solver="event"), repeats=3,
+                                             budget_s=3.0 if cfg.quick else 10.0)
+    check = check_reference(scene)
+    grid = default_grid(scene.duration, 1001 if cfg.quick else 3001)
+    report["reference"] = {"solver": "event", "cpu": ref_timing.to_json(), "check": check.to_json(),
+                           "gross_slip_time": reference.gross_slip_time,
+                           "first_slip_time": [None if math.isnan(t) else t for t in reference.first_slip_time],
+                           "slip_order": [int(k) for k in reference.slip_order],
+                           "energy_residual": reference.energy.relative_residual,
+                           "self_errors": compare(reference, reference, grid).to_json(),
+                           "grid_points": int(grid.size)}
+    cfg.log("work-precision ...")
+    report["work_precision"] = _work_precision(cfg, scene, reference, grid, peers)
+    cfg.log("online cost ...")
+    report["online"] = _online_cost(cfg)
+    report["compile"] = _compile_time(cfg) if not cfg.quick else {}
+    report["explicit"] = _explicit_comparison(cfg)
+    if cfg.growth:
+        cfg.log("cost growth ...")
+        report["cost_growth"] = _cost_growth(cfg)
+    if cfg.stability:
+        cfg.log("stability matrix ...")
+        report["stability"] = _stability(cfg, peers)
+    report["elapsed_wall_s"] = time.perf_counter() - t_start
+    report["elapsed_cpu_parent_s"] = time.process_time() - cpu_start
+    return report
+
+
+def errors_of(cell: dict[str, Any]) -> Errors | None:
+    """The Errors of a cell, if it has them (for the writers)."""
+    e = cell.get("errors")
+    if not e:
+        return None
+
+    def f(x: Any) -> float:
+        return math.inf if x == "inf" else (math.nan if x is None else float(x))
+
+    return Errors(first_slip=f(e["first_slip"]), first_slip_mismatch=int(e["first_slip_mismatch"]),
+                  gross_slip=f(e["gross_slip"]), friction_rms=f(e["friction_rms"]),
+                  trajectory=f(e["trajectory"]), energy_residual=f(e["energy_residual"]),
+                  missing_events=int(e["missing_events"]), extra_events=int(e["extra_events"]),
+                  wrong_state=f(e["wrong_state"]), creep=f(e["creep"]),
+                  slip_order_equal=bool(e["slip_order_equal"]))
+
+
+def default_out() -> Path:
+    """docs/benchmarks/ of the workspace this package sits in (or ./docs/benchmarks)."""
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        if (parent / "docs").is_dir() and (parent / "src").is_dir():
+            return parent / "docs" / "benchmarks"
+    return Path.cwd() / "docs" / "benchmarks"
