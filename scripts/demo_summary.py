@@ -53,8 +53,9 @@ def _driver(out: Path) -> list[str]:
     sent = _forces(SOURCE_BAG, LOAD_CELL)
     with open_bag(out / "driver") as bag:
         topic = next(iter(bag.topics), None)
-    if topic is None:
-        return ["driver: the pd3_driver published nothing in 8 s"]
+        count = bag.message_count
+    if topic is None or count == 0:
+        return ["driver: the pd3_driver published nothing (see driver.log and emulator.log)"]
     got = _forces(out / "driver", topic)
     # Every value the driver published must be one the emulator sent, within the A/D quantum
     # of the shipped PD3 calibration (the emulator quantises through the inverse calibration).

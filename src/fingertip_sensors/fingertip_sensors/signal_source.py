@@ -1,9 +1,9 @@
 """What an emulated sensor measures over time: an analytic stick-slip waveform, or a recorded bag.
 
 A source is a callable ``t -> values`` (SI, in the calibration's ``outputs`` order); it is sampled
-at the emulator's rate. ``fingertip_model`` is not wired in yet (its Python API was still being
-written when this was); ``StickSlipWaveform`` stands in for it with the shape of the paper's
-section 3-4 results.
+at the emulator's rate. ``ModelWrench`` simulates a scene with ``fingertip_model`` (what the suite
+predicts the sensor sees); ``StickSlipWaveform`` is a cheap analytic stand-in with the shape of
+the paper's section 3-4 results.
 """
 
 from __future__ import annotations
@@ -114,6 +114,61 @@ class RecordedWrench:
     def __call__(self, t: float) -> tuple[float, ...]:
         i = bisect.bisect_right(self._times, t % self._span) - 1
         return self._values[max(i, 0)]
+
+
+class ModelWrench:
+    """What a sensor would read during ``fingertip_model``'s simulation of a scene, looping over its run.
+
+    The scene (``load_scene``: a shipped name such as ``"paper"`` or a YAML path) is simulated once
+    with ``solver`` and sampled exactly on the ``rate_hz`` grid. The micro sensor (``centre=True``)
+    sees the centre cantilever's base reaction: shear ``centre_shear``, normal ``centre_normal``,
+    and the moment of the shear about its base, ``centre_shear`` x the cantilever's length. The
+    load cell sees the totals: ``total_friction``, the sum of ``normal_force`` and
+    ``friction_moment``. Signs follow docs/CONVENTIONS.md: the model's friction resists the +x drag
+    (positive); the sensor reports the reaction as the fingertip feels it, so shear, friction and
+    moment read negative, normal forces positive. Each loop restarts the run (a step back to t = 0).
+    """
+
+    def __init__(
+        self, scene: str | Path, outputs: Sequence[str], *, centre: bool, rate_hz: float, solver: str = "event"
+    ) -> None:
+        import numpy as np  # noqa: PLC0415  # only the model source needs numpy and the model
+        from fingertip_model import simulate  # noqa: PLC0415
+        from fingertip_model.scene import load_scene  # noqa: PLC0415
+
+        if not rate_hz > 0:
+            raise ValueError(f"rate_hz={rate_hz} must be positive")
+        result = simulate(load_scene(scene), solver=solver)
+        duration = float(result.time[-1])
+        if not duration > 0:
+            raise ValueError(f"scene {scene}: the simulated run is {duration} s long; it must be positive")
+        times = np.arange(0.0, duration, 1.0 / rate_hz)
+        run = result.sample(times)
+        if centre:
+            shear = -run.centre_shear
+            channels = {
+                "force.x": shear,
+                "force.z": run.centre_normal,
+                "torque.y": shear * float(run.chain.length[run.chain.centre]),
+            }
+        else:
+            total_normal = float(np.sum(run.normal_force))
+            channels = {
+                "force.x": -run.total_friction,
+                "force.z": np.full(times.shape, total_normal),
+                "torque.y": -run.friction_moment,
+            }
+        missing = [name for name in outputs if name not in channels]
+        if missing:
+            raise ValueError(f"the model gives {sorted(channels)}; the calibration also wants {missing}")
+        columns = [[float(v) for v in channels[name]] for name in outputs]
+        self._values = list(zip(*columns, strict=True))
+        self._rate = rate_hz
+        self.duration_s = len(self._values) / rate_hz
+        self.gross_slip_time_s = float(result.gross_slip_time)
+
+    def __call__(self, t: float) -> tuple[float, ...]:
+        return self._values[round(t * self._rate) % len(self._values)]
 
 
 class IndexedRamp:

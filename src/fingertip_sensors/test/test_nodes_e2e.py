@@ -159,18 +159,21 @@ def sensors(graph: Graph, tmp_path_factory: pytest.TempPathFactory) -> Iterator[
             codec="hexline",
         ),
     }
-    for sensor in started.values():
-        sensor.prime()
-    yield started
-    for sensor in started.values():
-        sensor.process.terminate()
-    for sensor in started.values():
-        try:
-            sensor.process.wait(10)
-        except subprocess.TimeoutExpired:
-            sensor.process.kill()
-            sensor.process.wait(5)
-        sensor.link.unplug()
+    try:
+        for sensor in started.values():
+            sensor.prime()
+        yield started
+    finally:
+        # Also when priming failed: a driver left running would hold its pty and its domain.
+        for sensor in started.values():
+            sensor.process.terminate()
+        for sensor in started.values():
+            try:
+                sensor.process.wait(10)
+            except subprocess.TimeoutExpired:
+                sensor.process.kill()
+                sensor.process.wait(5)
+            sensor.link.unplug()
 
 
 def _field(msg: WrenchStamped, name: str) -> float:

@@ -28,7 +28,7 @@ from importlib import metadata
 from multiprocessing.connection import Connection
 from typing import Any, TypeVar
 
-__all__ = ["Outcome", "Timing", "isolated", "machine", "peak_memory", "time_cpu"]
+__all__ = ["Outcome", "Timing", "isolated", "isolated_many", "machine", "peak_memory", "time_cpu"]
 
 T = TypeVar("T")
 
@@ -117,6 +117,46 @@ def isolated(fn: Callable[[], Any], timeout_s: float) -> Outcome:
     if status == "crashed" and proc.exitcode is not None and proc.exitcode < 0:
         message = f"child killed by signal {-proc.exitcode} (e.g. out of memory)"
     return Outcome(status, value, message, wall)
+
+
+def isolated_many(tasks: list[tuple[str, Callable[[], Any]]], timeout_s: float,
+                  workers: int) -> dict[str, Outcome]:
+    """Like :func:`isolated` for many calls, ``workers`` children at a time, each with its own cap."""
+    ctx = mp.get_context("fork")
+    pending = list(tasks)
+    running: list[tuple[str, Any, Connection, float]] = []
+    done: dict[str, Outcome] = {}
+    while pending or running:
+        while pending and len(running) < max(1, workers):
+            key, fn = pending.pop(0)
+            parent, child = ctx.Pipe(duplex=False)
+            proc = ctx.Process(target=_child, args=(child, fn), daemon=True)
+            proc.start()
+            child.close()
+            running.append((key, proc, parent, time.perf_counter()))
+        time.sleep(0.01)
+        still: list[tuple[str, Any, Connection, float]] = []
+        for key, proc, parent, t0 in running:
+            wall = time.perf_counter() - t0
+            if parent.poll():
+                try:
+                    status, value, message = parent.recv()
+                except EOFError:
+                    status, value, message = "crashed", None, "child exited without a result"
+            elif not proc.is_alive():
+                status, value, message = "crashed", None, f"child exited with code {proc.exitcode}"
+            elif wall > timeout_s:
+                status, value, message = "timeout", None, f"timed out after {timeout_s:g} s"
+            else:
+                still.append((key, proc, parent, t0))
+                continue
+            if proc.is_alive():
+                proc.kill()
+            proc.join(5.0)
+            parent.close()
+            done[key] = Outcome(status, value, message, wall)
+        running = still
+    return done
 
 
 _MEMORY_SCRIPT = r"""

@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+from fingertip_model.benchmark.scenes import explicit_limit
 from fingertip_model.chain import Chain
 from fingertip_model.energy import energy_from_samples
 from fingertip_model.result import Result, first_slip_times, gross_slip_time
@@ -52,7 +53,7 @@ class MujocoSettings:
     noslip_tolerance: float = 1e-12
     solreffriction: tuple[float, float] = (0.0, 1.0)   # 0: use 2 * timestep, MuJoCo's minimum
     solimpfriction: tuple[float, float, float, float, float] = (0.9999, 0.9999, 0.001, 0.5, 2.0)
-    max_samples: int = 20_000
+    record_interval: float = 5e-4  # a divisor of the 1 ms comparison grid
 
     def to_json(self) -> dict[str, Any]:
         out = asdict(self)
@@ -142,7 +143,7 @@ def solve_mujoco(scene: Scene, settings: MujocoSettings | None = None, *,
     v_drag = scene.velocity
     data.qvel[0] = v_drag
     steps = max(1, round(scene.duration / settings.timestep))
-    stride = max(1, -(-steps // settings.max_samples))
+    stride = max(1, round(settings.record_interval / settings.timestep))
     chunks = -(-steps // stride)
     time = np.zeros(chunks + 1)
     base = np.zeros(chunks + 1)
@@ -196,5 +197,6 @@ def solve_mujoco(scene: Scene, settings: MujocoSettings | None = None, *,
                   position=pos, velocity=vel, friction=fric, stuck=stuck, first_slip_time=first,
                   gross_slip_time=gross_slip_time(first), energy=energy,
                   stats={"dt": settings.timestep, "steps": steps, "record_every": stride,
+                         "stability_limit": explicit_limit(chain),
                          "first_slip_resolution_steps": 1 if per_step_states else stride,
                          "mujoco": mujoco_version() or ""})

@@ -139,24 +139,28 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
                                 f"{mj_note if mj_cost is None else f'{mj_cost:.3g} s'}{detail}",
                     "met": False})
     ex = report.get("explicit", {})
-    if ex.get("floor"):
-        r1 = ex["stepper_over_floor"]
+    big = ex.get("largest") or {}
+    if big.get("floor_ns"):
+        r1 = big["ratio"]
+        per_n = "; ".join(f"n = {r['n']}: {r['stepper_ns']:.3g} vs {r['floor_ns']:.3g} ns ({r['ratio']:.3g}x)"
+                          for r in ex["rows"] if r.get("floor_ns"))
         out.append({"target": "stepper cost per cantilever per step within 3x of an explicit step",
-                    "measured": f"n = {ex['n']}: stepper {ex['stepper']['ns_per_cantilever_step']:.3g} ns, "
-                                f"compiled explicit floor {ex['floor']['ns_per_cantilever_step']:.3g} ns "
-                                f"({r1:.3g}x), naive explicit scheme {ex['naive']['ns_per_cantilever_step']:.3g} ns "
-                                f"({ex['stepper_over_naive']:.3g}x)", "met": r1 <= 3.0})
+                    "measured": f"stepper vs compiled explicit floor, per cantilever per step: {per_n}; "
+                                f"(naive scheme via simulate, n = 13: {ex['naive_paper_ns']:.3g} ns)",
+                    "met": r1 <= 3.0})
     onl = report.get("online", {})
     if "paper" in onl:
         v = onl["paper"]["cpu_per_ms_simulated_s"]
         out.append({"target": "stepper: paper scene, 1 ms simulated in < 20 us CPU",
                     "measured": f"{v * 1e6:.3g} us per OnlineStepper.step at dt = 1 ms "
                                 f"(n = {onl['paper']['n']})", "met": v < 20e-6})
-    if "N_1000" in onl:
-        v = onl["N_1000"]["cpu_per_ms_simulated_s"]
+    big_key = next((k for k in onl if k.startswith("N_")), None)
+    if big_key is not None:
+        v = onl[big_key]["cpu_per_ms_simulated_s"]
         out.append({"target": "stepper: N = 1000, 1 ms simulated in < 200 us CPU",
-                    "measured": f"{v * 1e6:.3g} us per step at dt = 1 ms (n = {onl['N_1000']['n']})",
-                    "met": v < 200e-6 and onl["N_1000"]["n"] >= 2001})
+                    "measured": f"{v * 1e6:.3g} us per OnlineStepper.step at dt = 1 ms ({big_key}, "
+                                f"n = {onl[big_key]['n']})",
+                    "met": v < 200e-6 and onl[big_key]["n"] >= 2001})
     cg = report.get("cost_growth", {})
     exp = cg.get("exponents", {}).get("stepper", {})
     if exp.get("exponent") is not None:
@@ -410,11 +414,13 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                      "These are excluded from every timing above (warm-up).\n")
     ex = report.get("explicit", {})
     if ex:
-        fl = ex.get("floor") or {}
-        parts.append(f"\nPer cantilever per step at n = {ex['n']} ({ex['steps']} steps, no recording): stepper "
-                     f"{_fmt(ex['stepper']['ns_per_cantilever_step'])} ns; naive explicit scheme "
-                     f"{_fmt(ex['naive']['ns_per_cantilever_step'])} ns; compiled explicit floor "
-                     f"(`benchmark/floor.py`) {_fmt(fl.get('ns_per_cantilever_step'))} ns.\n")
+        parts.append("\nPer cantilever per step, compiled loops only (stepper: `OnlineStepper.advance`, nothing "
+                     "recorded; floor: `benchmark/floor.py`, semi-implicit Euler with sign friction):\n")
+        parts.append(_md_table(["N", "n", "steps", "stepper [ns]", "explicit floor [ns]", "ratio"],
+                               [[str(r["N"]), str(r["n"]), str(r["steps"]), _fmt(r["stepper_ns"]),
+                                 _fmt(r.get("floor_ns")), _fmt(r.get("ratio"))] for r in ex["rows"]]))
+        parts.append(f"\nNaive explicit scheme through `simulate` (paper chain, dt = 1e-5): "
+                     f"{_fmt(ex.get('naive_paper_ns'))} ns per cantilever per step.\n")
 
     cg = report.get("cost_growth")
     if cg:

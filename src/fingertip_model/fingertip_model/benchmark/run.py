@@ -134,15 +134,32 @@ def _fallback_reference(scene: Scene, cap_s: float, dt: float) -> tuple[Result |
         return None, f"stepper: {type(exc).__name__}: {exc}"
 
 
+_MAX_RECORD = 300_000
+_GRID_STEP = 1e-3
+
+
+def _record_every(duration: float, dt: float) -> int:
+    """Every step, or the smallest stride that keeps the grid's points recorded and the record small."""
+    steps = round(duration / dt)
+    if steps <= _MAX_RECORD:
+        return 1
+    per_grid = max(1, round(_GRID_STEP / dt))
+    for d in range(1, per_grid + 1):
+        if per_grid % d == 0 and steps / d <= _MAX_RECORD:
+            return d
+    return per_grid
+
+
 # ---------------------------------------------------------------- sections
 def _work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarray,
                     peers: dict[str, Any]) -> list[dict[str, Any]]:
     q = cfg.quick
     plan: list[tuple[str, dict[str, Any]]] = [("event", {})]
-    steps = [1e-3, 1e-4] if q else [1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6]
-    plan += [("stepper", {"dt": dt}) for dt in steps]
-    naive = [1e-4] if q else [2e-4, 1e-4, 3e-5, 1e-5, 3e-6]
-    plan += [("naive", {"dt": dt}) for dt in naive]
+    # Steps that divide the 1 ms comparison grid, so that grid points are recorded steps.
+    steps = [1e-3, 1e-4] if q else [1e-3, 2e-4, 1e-4, 2e-5, 1e-5, 2e-6, 1e-6]
+    plan += [("stepper", {"dt": dt, "record_every": _record_every(scene.duration, dt)}) for dt in steps]
+    naive = [1e-4] if q else [2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6]
+    plan += [("naive", {"dt": dt, "record_every": _record_every(scene.duration, dt)}) for dt in naive]
     tols = [1e-4] if q else [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
     for method in ("radau", "bdf", "lsoda"):
         plan += [(method, {"rtol": rt}) for rt in tols]
@@ -155,7 +172,7 @@ def _work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarr
     for solver, options in plan:
         if solver not in cfg.solvers:
             continue
-        label = solver + "".join(f" {k}={v:g}" for k, v in options.items())
+        label = solver + "".join(f" {k}={v:g}" for k, v in options.items() if k != "record_every")
         if solver in given_up:
             rows.append({"solver": solver, "options": options, "label": label, "status": "skipped",
                          "message": given_up[solver]})
@@ -180,7 +197,7 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
     if peers.get("mujoco", {}).get("available"):
         from fingertip_model.benchmark.peer_mujoco import MujocoSettings, solve_mujoco
 
-        steps = [1e-4] if q else [1e-4, 3e-5, 1e-5, 4e-6]
+        steps = [1e-4] if q else [1e-4, 5e-5, 2e-5, 1e-5, 5e-6]
         for dt in steps:
             settings = MujocoSettings(timestep=dt)
             label = f"mujoco dt={dt:g}"
@@ -219,7 +236,7 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
     if peers.get("siconos", {}).get("available"):
         from fingertip_model.benchmark.peer_siconos import solve_siconos
 
-        plan = [(1e-3, 1.0)] if q else [(1e-3, 1.0), (1e-3, 0.5), (3e-4, 1.0), (1e-4, 1.0)]
+        plan = [(1e-3, 1.0)] if q else [(1e-3, 1.0), (1e-3, 0.5), (2e-4, 1.0), (1e-4, 1.0)]
         for dt, theta in plan:
             label = f"siconos dt={dt:g} theta={theta:g}"
             cfg.log(f"  work-precision: {label}")
@@ -247,7 +264,8 @@ def _online_cost(cfg: Config) -> dict[str, Any]:
 
     out: dict[str, Any] = {}
     cases = [("paper", paper_scene())]
-    cases.append(("N_1000", cost_growth_scene(1000 if not cfg.quick else 50, 1.0)))
+    big = 50 if cfg.quick else 1000
+    cases.append((f"N_{big}", cost_growth_scene(big, 1.0)))
     for key, scene in cases:
         chain = Chain.from_scene(scene)
         dt = 1e-3
@@ -374,26 +392,44 @@ def _memory(cfg: Config, ns: list[int], duration: float, rows: list[dict[str, An
 
 
 def _explicit_comparison(cfg: Config) -> dict[str, Any]:
-    """Stepper vs the explicit floor kernel and the naive scheme, per cantilever per step."""
-    big_n = 50 if cfg.quick else 5000
-    steps = 20 if cfg.quick else 200
-    scene = cost_growth_scene(big_n, 1.0)
-    chain = Chain.from_scene(scene)
-    n = chain.n
-    out: dict[str, Any] = {"N": big_n, "n": n, "steps": steps}
-    floor = explicit_floor_ns(n, steps)
-    out["floor"] = floor
-    for solver, dt in (("stepper", 1e-3), ("naive", 1e-7)):
-        sc = scene.replace(duration=steps * dt)
-        timing, _ = harness.time_cpu(
-            lambda s=solver, d=dt, x=sc: simulate(x, solver=s, dt=d, record_every=steps),  # type: ignore[misc]
-            repeats=5, budget_s=5.0)
-        out[solver] = {"dt": dt, "median_s": timing.median,
-                       "ns_per_cantilever_step": timing.median / (n * steps) * 1e9}
-    if floor is not None:
-        out["stepper_over_floor"] = out["stepper"]["ns_per_cantilever_step"] / floor["ns_per_cantilever_step"]
-    out["stepper_over_naive"] = (out["stepper"]["ns_per_cantilever_step"]
-                                 / out["naive"]["ns_per_cantilever_step"])
+    """Stepper vs a compiled explicit step, per cantilever per step, in the compiled loops.
+
+    The stepper runs ``OnlineStepper.advance`` (one compiled call for all steps, nothing
+    recorded but the last step); the floor is ``benchmark/floor.py``. The naive scheme is
+    timed through ``simulate`` on the paper chain only: at large n its set-up computes a dense
+    eigenvalue problem (O(n^3)) that would swamp the per-step figure.
+    """
+    from fingertip_model.stepper import OnlineStepper
+
+    sizes = [6, 50] if cfg.quick else [6, 500, 5000]
+    out: dict[str, Any] = {"rows": []}
+    for big_n in sizes:
+        scene = cost_growth_scene(big_n, 1.0)
+        chain = Chain.from_scene(scene)
+        n = chain.n
+        steps = max(20, min(20000, 2_000_000 // n)) if not cfg.quick else 50
+        motion = scene.base_motion()
+        t = (np.arange(steps) + 1) * 1e-3
+        s, sd = motion.position(t), motion.velocity(t)
+
+        def run_stepper(c: Chain = chain, a: np.ndarray = s, b: np.ndarray = sd, k: int = steps) -> None:
+            OnlineStepper(c, 1e-3).advance(a, b, record_every=k)
+
+        timing, _ = harness.time_cpu(run_stepper, repeats=5, budget_s=3.0)
+        floor = explicit_floor_ns(n, steps)
+        row: dict[str, Any] = {"N": big_n, "n": n, "steps": steps,
+                               "stepper_ns": timing.median / (n * steps) * 1e9,
+                               "floor_ns": None if floor is None else floor["ns_per_cantilever_step"]}
+        if floor is not None:
+            row["ratio"] = row["stepper_ns"] / row["floor_ns"]
+        out["rows"].append(row)
+    paper = paper_scene().replace(duration=0.2)
+    dt = 1e-5
+    timing, _ = harness.time_cpu(lambda: simulate(paper, solver="naive", dt=dt, record_every=20000),
+                                 repeats=5, budget_s=3.0)
+    steps = round(paper.duration / dt)
+    out["naive_paper_ns"] = timing.median / (Chain.from_scene(paper).n * steps) * 1e9
+    out["largest"] = out["rows"][-1]
     return out
 
 
@@ -401,38 +437,50 @@ def _stability(cfg: Config, peers: dict[str, Any]) -> dict[str, Any]:
     q = cfg.quick
     scenes = stability_scenes(include_large=not q)
     if q:
-        keep = {"paper", "stiffness_1e8", "mu_0", "depth_tiny"}
-        scenes = [b for b in scenes if b.key in keep]
+        keep = {"paper", "depth_tiny"}
+        scenes = [BenchScene(b.key, b.scene.replace(duration=min(b.scene.duration, 0.3)), b.stresses)
+                  for b in scenes if b.key in keep]
+    # scipy at rtol = 1e-4, the loosest work-precision point: their default (1e-8) needs 20 to
+    # 60 s CPU on the paper scene alone, beyond the per-cell cap of this matrix.
     solvers: list[tuple[str, str, dict[str, Any]]] = [
         ("event", "event", {}), ("stepper", "stepper (default dt=1e-3)", {}),
-        ("naive", "naive (default dt=1e-5)", {}), ("radau", "radau (default rtol=1e-8)", {}),
-        ("bdf", "bdf (default rtol)", {}), ("lsoda", "lsoda (default rtol)", {}),
+        ("naive", "naive (default dt=1e-5)", {}), ("radau", "radau rtol=1e-4", {"rtol": 1e-4}),
+        ("bdf", "bdf rtol=1e-4", {"rtol": 1e-4}), ("lsoda", "lsoda rtol=1e-4", {"rtol": 1e-4}),
         ("quasistatic", "quasistatic", {})]
-    solvers = [s for s in solvers if s[0] in cfg.solvers]
+    solvers = [x for x in solvers if x[0] in cfg.solvers]
     cap = 8.0 if q else 20.0
-    ref_cap = 20.0 if q else 60.0
+    ref_cap = 20.0 if q else 40.0
+    workers = 2
     rows: list[dict[str, Any]] = []
     for bench in scenes:
         cfg.log(f"  stability: {bench.key}")
         scene = bench.scene
+        n = Chain.from_scene(scene).n
         grid = default_grid(scene.duration, 601 if q else 2001)
-        reference, ref_label = _reference(scene, ref_cap)
-        ref_note = ref_label
+        reference, ref_note = _reference(scene, ref_cap)
         if reference is None:
-            reference, fallback = _fallback_reference(scene, ref_cap, 1e-5 if Chain.from_scene(scene).n < 500
-                                                      else 1e-4)
-            ref_note = f"{ref_label}; reference: {fallback}" if reference is not None else \
-                f"{ref_label}; no reference ({fallback})"
-        row: dict[str, Any] = {"key": bench.key, "stresses": bench.stresses, "n": Chain.from_scene(scene).n,
-                               "reference": ref_note, "cells": {}}
-        for solver, label, options in solvers:
-            cell = _cell(label, lambda s=solver, o=options: _measure_model_solver(  # type: ignore[misc]
-                scene, s, o, reference, grid, 0.5, 1), cap)
-            row["cells"][solver] = cell
+            fb, fallback = _fallback_reference(scene, ref_cap, 1e-5 if n < 500 else 1e-4)
+            ref_note = f"{ref_note}; reference: {fallback}" if fb is not None else \
+                f"{ref_note}; no reference ({fallback})"
+            reference = fb
+        tasks: list[tuple[str, Callable[[], dict[str, Any]]]] = [
+            (solver, lambda s=solver, o=options: _measure_model_solver(  # type: ignore[misc]
+                scene, s, o, reference, grid, 0.2, 1)) for solver, _label, options in solvers]
+        outcomes = harness.isolated_many(tasks, cap, workers)
+        cells: dict[str, Any] = {}
+        for solver, label, _options in solvers:
+            o = outcomes[solver]
+            cell: dict[str, Any] = {"label": label, "status": o.status, "wall_s": o.wall_s}
+            if o.status == "ok":
+                cell.update(o.value)
+            else:
+                cell["message"] = o.message.strip().splitlines()[0] if o.message else o.status
+            cells[solver] = cell
         if cfg.peers:
-            row["cells"].update(_stability_peers(cfg, bench, reference, grid, peers, cap))
-        rows.append(row)
-    return {"rows": rows, "cap_s": cap}
+            cells.update(_stability_peers(cfg, bench, reference, grid, peers, cap))
+        rows.append({"key": bench.key, "stresses": bench.stresses, "n": n, "reference": ref_note,
+                     "cells": cells})
+    return {"rows": rows, "cap_s": cap, "workers": workers}
 
 
 def _stability_peers(cfg: Config, bench: BenchScene, reference: Result | None, grid: np.ndarray,
