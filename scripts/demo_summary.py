@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
 from fingertip_sensors.bag_io import open_bag
 from fingertip_sensors.bag_types import make_typestore, register_bag_types
 
@@ -36,7 +35,7 @@ def _replay(out: Path) -> list[str]:
             print(f"replay    {topic}: {len(sent)} in the bag, {len(got)} recorded, "
                   f"{'byte for byte identical, in order' if same else 'DIFFERENT'}")
             if not same:
-                problems.append(f"replay: {topic} recorded {len(got)} of {len(sent)} messages or altered bytes")
+                problems.append(f"replay: {topic}: {len(got)} of {len(sent)} recorded, or bytes altered")
     return problems
 
 
@@ -63,7 +62,9 @@ def _driver(out: Path) -> list[str]:
     worst = errors.max(axis=0)
     print(f"driver    pd3_driver published {len(got)} samples over the pty; largest distance to a value "
           f"the emulator sent: force.x {worst[0] * 1e3:.3f} mN, force.z {worst[1] * 1e3:.3f} mN")
-    return [] if len(got) > 1000 and worst.max() < 5e-3 else ["driver: output does not match the emulated bag"]
+    if len(got) > 1000 and worst.max() < 5e-3:
+        return []
+    return ["driver: output does not match the emulated bag"]
 
 
 def main() -> int:

@@ -59,7 +59,7 @@ def declare_all(node: Node, specs: list[ParamSpec]) -> tuple[dict[str, Any], lis
             errors.append(reason)
         values[spec.name] = value
 
-    def _on_set(params: list[Parameter]) -> SetParametersResult:
+    def _on_set(params: list[Parameter[Any]]) -> SetParametersResult:
         for param in params:
             spec = by_name.get(param.name)
             if spec is not None and spec.validate is not None and (reason := spec.validate(param.value)):

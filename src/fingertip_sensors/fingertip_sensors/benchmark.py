@@ -6,10 +6,12 @@ Run from a shell with ``. scripts/env.sh`` (loopback DDS, a domain of its own)::
 
 Per sensor it starts the installed driver executable against an emulator on a real pty (in this
 process), subscribes to the wrench topic, and prints: samples sent and received, lost samples (the
-driver's own counter-based count, from /diagnostics), the driver process's CPU share of one core,
-and the delay from the write of a frame's last byte to the pty until the message is in this
-process's subscription callback (an upper bound on "frame to wire": it adds DDS delivery and the
-subscriber's wake-up). Then it turns on 1 % corrupted frames and checks that exactly those are lost.
+driver's own counter-based count, from /diagnostics), the driver process's CPU share of one core
+(user + system time of the process over the run, from /proc), and three delays from the write of
+a frame's last byte to the pty: to the DDS source timestamp of its message (the driver's writer
+took it: "on the wire"), to the DDS receive timestamp in this process's reader, and to this
+process's subscription callback (adds the subscriber's Python wake-up). All are CLOCK_REALTIME on
+one host. Then it turns on 1 % corrupted frames and checks that exactly those are lost.
 """
 
 from __future__ import annotations
@@ -58,7 +60,8 @@ def _cpu_seconds(pid: int) -> float:
 @dataclass
 class _Probe:
     node: Any
-    received: list[tuple[int, float]]
+    received: list[tuple[int, int, int, float]]
+    """Per message: (callback time, DDS source timestamp, DDS receive timestamp, torque.y)."""
     diagnostics: dict[str, dict[str, str]]
 
 
@@ -75,8 +78,9 @@ def _probe(topic: str) -> Iterator[_Probe]:
     node = rclpy.create_node("driver_benchmark", context=context)
     probe = _Probe(node, [], {})
 
-    def on_wrench(msg: Any) -> None:
-        probe.received.append((time.time_ns(), msg.wrench.torque.y))
+    def on_wrench(msg: Any, info: Any) -> None:
+        stamps = (time.time_ns(), info["source_timestamp"], info["received_timestamp"])
+        probe.received.append((*stamps, msg.wrench.torque.y))
 
     def on_diagnostics(msg: Any) -> None:
         for status in msg.status:
@@ -105,20 +109,26 @@ def _wait(condition: Any, what: str, timeout_s: float = 30.0) -> None:
         time.sleep(0.01)
 
 
-def _delays_ms(sent: list[SentFrame], received: list[tuple[int, float]], ramp: IndexedRamp) -> list[float]:
+def _delays_ms(
+    sent: list[SentFrame], received: list[tuple[int, int, int, float]], ramp: IndexedRamp
+) -> list[list[float]]:
+    """Per received message, [to source stamp, to receive stamp, to callback] in ms from the write
+    of its frame: the latest write of the message's ramp index before the message's source stamp
+    (an index repeats every ``_MODULUS`` samples, 20 s at 1 kHz)."""
     writes: dict[int, list[int]] = {}
     for frame in sent:
         if frame.delivered:
             writes.setdefault(frame.sequence % _MODULUS, []).append(frame.written_ns)
-    delays = []
-    for t_received, value in received:
+    delays = [[], [], []]
+    for t_callback, t_source, t_received, value in received:
         times = writes.get(ramp.index_of(value))
         if not times:
             continue
-        i = bisect.bisect_right(times, t_received) - 1
+        i = bisect.bisect_right(times, t_source) - 1
         if i >= 0:
-            delays.append((t_received - times[i]) / 1e6)
-    return delays
+            for column, t in zip(delays, (t_source, t_received, t_callback), strict=True):
+                column.append((t - times[i]) / 1e6)
+    return [sorted(column) for column in delays]
 
 
 def _counter(probe: _Probe, node: str, key: str) -> int:
@@ -164,7 +174,7 @@ def bench(sensor: str, duration_s: float, corrupt_s: float, rate_hz: float) -> N
             window = list(emulator.log)[sent0:sent1]
             # Only messages of the clean window: later ones would match older writes of the same index.
             received = probe.received[received0 : received0 + len(window)]
-            delays = sorted(_delays_ms(window, received, ramp))
+            delays = _delays_ms(window, received, ramp)
             undelivered = sum(not f.delivered for f in window)
             cpu_share = 100.0 * (cpu1 - cpu0) / (wall1 - wall0)
             print(f"== {exe} ({codec}, {calibration.sensor})")
@@ -178,12 +188,14 @@ def bench(sensor: str, duration_s: float, corrupt_s: float, rate_hz: float) -> N
             print(f"  frames refused by the pty (reader starved): {undelivered}")
             print(f"  lost samples (driver counter): {lost1 - lost0}")
             print(f"  driver process CPU: {cpu_share:.1f} % of one core")
-            if delays:
-                p99 = delays[int(0.99 * (len(delays) - 1))]
-                print(
-                    f"  frame last byte -> message in subscriber: median {statistics.median(delays):.3f} ms, "
-                    f"p99 {p99:.3f} ms, max {delays[-1]:.3f} ms over {len(delays)} messages"
-                )
+            labels = ("message written by the driver", "message received by DDS here", "subscriber callback")
+            for label, column in zip(labels, delays, strict=True):
+                if column:
+                    p99 = column[int(0.99 * (len(column) - 1))]
+                    print(
+                        f"  frame last byte -> {label}: median {statistics.median(column):.3f} ms, "
+                        f"p99 {p99:.3f} ms, max {column[-1]:.3f} ms over {len(column)} messages"
+                    )
             if corrupt_s > 0:
                 corrupted0 = emulator.stats.corrupted
                 lost0, bad0 = lost1, int(report["checksum_errors"]) + int(report["malformed_frames"])

@@ -1,8 +1,9 @@
 """``sensor_emulator``: a stand-in for either sensor, writing its real frames to a pty or UDP.
 
 Parameters pick the sensor (its calibration and default codec), the link, the source (the
-analytic stick-slip waveform or a recorded bag) and the fault knobs; ``plugged`` and ``silent``
-can be changed at run time to unplug the device or make it fall silent.
+analytic stick-slip waveform, fingertip_model's simulation of a scene, or a recorded bag) and the
+fault knobs; ``plugged`` and ``silent`` can be changed at run time to unplug the device or make it
+fall silent.
 """
 
 from __future__ import annotations
@@ -18,10 +19,14 @@ from fingertip_sensors.calibration import CalibrationError, load_calibration, sh
 from fingertip_sensors.codec import CODEC_NAMES, check_fits, make_encoder
 from fingertip_sensors.emulator import Emulator, Faults, Link, PtyLink, UdpLink
 from fingertip_sensors.node_parameters import ParameterSet, ParameterSpec
-from fingertip_sensors.signal_source import RecordedWrench, Source, StickSlipWaveform
+from fingertip_sensors.signal_source import ModelWrench, RecordedWrench, Source, StickSlipWaveform
 
 _SENSORS = {"pd3": ("pd3.yaml", "dle"), "micro_sensor": ("micro_sensor.yaml", "hexline")}
 _FAULTS = ("noise_counts", "drop_byte_probability", "corrupt_probability")
+
+
+def _non_empty(value: Any) -> str | None:
+    return None if isinstance(value, str) and value.strip() else "a non-empty string"
 
 
 def _specs() -> list[ParameterSpec]:
@@ -36,7 +41,16 @@ def _specs() -> list[ParameterSpec]:
         ParameterSpec("udp_host", "127.0.0.1", "Destination address (link udp)"),
         ParameterSpec("udp_port", 47000, "Destination port (link udp)", low=1, high=65535),
         ParameterSpec("sample_rate", 1000.0, "Frames per second [Hz]", low=1.0, high=20_000.0),
-        ParameterSpec("source", "waveform", "What is measured", choices=("waveform", "bag")),
+        ParameterSpec(
+            "source",
+            "waveform",
+            "What is measured: the analytic waveform, fingertip_model's simulation, or a bag",
+            choices=("waveform", "model", "bag"),
+        ),
+        ParameterSpec(
+            "model_scene", "paper", "fingertip_model scene: a shipped name or a YAML path (source model)"
+        ),
+        ParameterSpec("model_solver", "event", "fingertip_model solver (source model)", check=_non_empty),
         ParameterSpec("bag_path", "", "rosbag2 bag to replay values from (source bag)"),
         ParameterSpec("bag_topic", "", "WrenchStamped topic in the bag (source bag)"),
         ParameterSpec("celsius", 25.0, "Sensor temperature reported [degC]", low=-40.0, high=125.0),
@@ -63,6 +77,14 @@ class EmulatorNode(Node):
             if not p["bag_path"] or not p["bag_topic"]:
                 raise ValueError("parameters bag_path and bag_topic must both be set for source bag")
             source = RecordedWrench(p["bag_path"], p["bag_topic"], calibration.outputs)
+        elif p["source"] == "model":
+            source = ModelWrench(
+                p["model_scene"],
+                calibration.outputs,
+                centre=p["sensor"] == "micro_sensor",
+                rate_hz=p["sample_rate"],
+                solver=p["model_solver"],
+            )
         else:
             source = StickSlipWaveform(centre=p["sensor"] == "micro_sensor")
         link: Link = PtyLink(p["link_path"]) if p["link"] == "pty" else UdpLink(p["udp_host"], p["udp_port"])

@@ -1,0 +1,140 @@
+"""The benchmark harness: error measures behave, and a reduced run writes a well-formed report."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fingertip_model import simulate
+from fingertip_model.benchmark import harness
+from fingertip_model.benchmark.measures import compare, default_grid, stick_slip_events
+from fingertip_model.benchmark.scenes import explicit_limit, paper_scene, stability_scenes
+from fingertip_model.chain import Chain
+from fingertip_model.result import Result
+
+
+@pytest.fixture(scope="module")
+def reference() -> Result:
+    return simulate(paper_scene().replace(duration=0.6), solver="event")
+
+
+def _shifted(result: Result, dt: float) -> Result:
+    """The same result with every time and first-slip time moved by dt (an exact, known error)."""
+    return dataclasses.replace(result, time=result.time + dt, first_slip_time=result.first_slip_time + dt,
+                               gross_slip_time=result.gross_slip_time + dt, sampler=None)
+
+
+def test_reference_against_itself_is_zero(reference: Result) -> None:
+    e = compare(reference, reference)
+    assert e.first_slip == 0.0 and e.gross_slip == 0.0
+    assert e.friction_rms == 0.0 and e.trajectory == 0.0 and e.creep == 0.0
+    assert e.missing_events == 0 and e.extra_events == 0 and e.wrong_state == 0.0
+    assert e.slip_order_equal
+    assert e.energy_residual < 1e-12
+
+
+def test_first_slip_error_has_the_size_of_the_perturbation(reference: Result) -> None:
+    shift = 2.5e-4
+    e = compare(_shifted(reference, shift), reference)
+    assert e.first_slip == pytest.approx(shift, rel=1e-9)
+    assert e.first_slip_mismatch == 0
+    assert e.slip_order_equal
+
+
+def test_perturbed_trajectory_gives_error_of_that_size(reference: Result) -> None:
+    eps = 1e-3
+    scale = float(np.max(np.abs(reference.position)))
+    bumped = dataclasses.replace(reference, position=reference.position + eps * scale, sampler=None)
+    e = compare(bumped, reference, default_grid(float(reference.time[-1]), 301))
+    assert e.trajectory == pytest.approx(eps, rel=1e-6)
+    # A uniform offset moves held ends by nothing: creep stays 0.
+    assert e.creep == pytest.approx(0.0, abs=1e-15)
+
+
+def test_missing_event_is_counted(reference: Result) -> None:
+    events = stick_slip_events(reference.time, reference.stuck)
+    assert events, "the reference scene has stick/slip transitions"
+    end, _kind, t = events[0]
+    # Hold that end stuck for the whole run: its slip event (and any later ones) disappear.
+    stuck = reference.stuck.copy()
+    stuck[:, end] = True
+    first = reference.first_slip_time.copy()
+    first[end] = math.nan
+    broken = dataclasses.replace(reference, stuck=stuck, first_slip_time=first, sampler=None)
+    e = compare(broken, reference)
+    per_end = [ev for ev in events if ev[0] == end]
+    assert e.missing_events == len(per_end)
+    assert e.extra_events == 0
+    assert e.first_slip_mismatch == 1
+    assert e.wrong_state > 0.0
+    assert not e.slip_order_equal
+
+
+def test_blow_up_is_seen_as_a_failure() -> None:
+    scene = paper_scene().replace(duration=0.05)
+    limit = explicit_limit(Chain.from_scene(scene))
+    result = simulate(scene, solver="naive", dt=2.0 * limit)
+    from fingertip_model.benchmark.run import _health
+
+    h = _health(result, scene)
+    assert not (h["finished"] and h["bounded"] and not h["nan"])
+
+
+def test_isolated_reports_timeout_and_error() -> None:
+    import time
+
+    slow = harness.isolated(lambda: time.sleep(5), 0.5)
+    assert slow.status == "timeout" and "timed out after 0.5 s" in slow.message
+
+    def boom() -> None:
+        raise ValueError("bad value 3")
+
+    bad = harness.isolated(boom, 5.0)
+    assert bad.status == "error" and "bad value 3" in bad.message
+    good = harness.isolated(lambda: 41 + 1, 5.0)
+    assert good.status == "ok" and good.value == 42
+
+
+def test_time_cpu_is_a_median_of_the_runs() -> None:
+    timing, value = harness.time_cpu(lambda: sum(range(10000)), repeats=3, budget_s=5.0)
+    assert value == sum(range(10000))
+    assert len(timing.runs) == 3 and timing.median == sorted(timing.runs)[1]
+
+
+def test_stability_scenes_are_valid_and_cover_the_issue() -> None:
+    keys = {b.key for b in stability_scenes(include_large=False)}
+    for needed in ("stiffness_1e0", "stiffness_1e8", "mass_1e-09", "massless", "mu_0", "mu_huge",
+                   "depth_tiny", "depth_r", "speed_100x", "speed_1000x", "stick_slip", "overdamped"):
+        assert needed in keys
+    tiny = next(b for b in stability_scenes(include_large=False) if b.key == "depth_tiny")
+    assert Chain.from_scene(tiny.scene).n == 1
+
+
+def test_reduced_benchmark_writes_a_well_formed_report(tmp_path: Path) -> None:
+    from fingertip_model.benchmark.report import write_all
+    from fingertip_model.benchmark.run import Config, run_benchmark
+
+    cfg = Config(quick=True, peers=False, stability=True, growth=True, log=lambda _m: None,
+                 extra={"install": False})
+    report = run_benchmark(cfg)
+    files = write_all(report, tmp_path, "python -m fingertip_model.benchmark --quick")
+    for name in ("results.json", "README.md", "work_precision_first_slip.png"):
+        assert name in files and (tmp_path / name).stat().st_size > 0
+    data = json.loads((tmp_path / "results.json").read_text(encoding="utf-8"))
+    assert data["reference"]["check"]["max_position_deviation"] < 1e-9
+    for row in data["work_precision"]:
+        assert row["status"] in ("ok", "timeout", "error", "skipped", "crashed")
+        if row["status"] == "ok":
+            assert row["cpu"]["median_s"] > 0.0
+            assert set(row["errors"]) >= {"first_slip", "gross_slip", "friction_rms", "energy_residual",
+                                          "missing_events", "extra_events", "wrong_state", "creep"}
+    solvers = {r["solver"] for r in data["work_precision"]}
+    assert {"event", "stepper"} <= solvers
+    assert all(t["met"] in (True, False) for t in data["targets"])
+    readme = (tmp_path / "README.md").read_text(encoding="utf-8")
+    assert "## Stability matrix" in readme and "## Targets of the issue" in readme
