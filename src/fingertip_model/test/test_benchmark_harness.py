@@ -5,17 +5,20 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-from fingertip_model import simulate
 from fingertip_model.benchmark import harness
 from fingertip_model.benchmark.measures import compare, default_grid, stick_slip_events
+from fingertip_model.benchmark.report import write_all
+from fingertip_model.benchmark.run import Config, health, run_benchmark
 from fingertip_model.benchmark.scenes import explicit_limit, paper_scene, stability_scenes
 from fingertip_model.chain import Chain
 from fingertip_model.result import Result
+
+from fingertip_model import simulate
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +62,7 @@ def test_perturbed_trajectory_gives_error_of_that_size(reference: Result) -> Non
 def test_missing_event_is_counted(reference: Result) -> None:
     events = stick_slip_events(reference.time, reference.stuck)
     assert events, "the reference scene has stick/slip transitions"
-    end, _kind, t = events[0]
+    end = events[0][0]
     # Hold that end stuck for the whole run: its slip event (and any later ones) disappear.
     stuck = reference.stuck.copy()
     stuck[:, end] = True
@@ -79,15 +82,11 @@ def test_blow_up_is_seen_as_a_failure() -> None:
     scene = paper_scene().replace(duration=0.05)
     limit = explicit_limit(Chain.from_scene(scene))
     result = simulate(scene, solver="naive", dt=2.0 * limit)
-    from fingertip_model.benchmark.run import _health
-
-    h = _health(result, scene)
+    h = health(result, scene)
     assert not (h["finished"] and h["bounded"] and not h["nan"])
 
 
 def test_isolated_reports_timeout_and_error() -> None:
-    import time
-
     slow = harness.isolated(lambda: time.sleep(5), 0.5)
     assert slow.status == "timeout" and "timed out after 0.5 s" in slow.message
 
@@ -116,9 +115,6 @@ def test_stability_scenes_are_valid_and_cover_the_issue() -> None:
 
 
 def test_reduced_benchmark_writes_a_well_formed_report(tmp_path: Path) -> None:
-    from fingertip_model.benchmark.report import write_all
-    from fingertip_model.benchmark.run import Config, run_benchmark
-
     cfg = Config(quick=True, peers=False, stability=True, growth=True, log=lambda _m: None,
                  extra={"install": False})
     report = run_benchmark(cfg)

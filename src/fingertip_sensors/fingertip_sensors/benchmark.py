@@ -119,7 +119,7 @@ def _delays_ms(
     for frame in sent:
         if frame.delivered:
             writes.setdefault(frame.sequence % _MODULUS, []).append(frame.written_ns)
-    delays = [[], [], []]
+    delays: list[list[float]] = [[], [], []]
     for t_callback, t_source, t_received, value in received:
         times = writes.get(ramp.index_of(value))
         if not times:

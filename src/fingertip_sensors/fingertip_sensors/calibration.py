@@ -115,7 +115,8 @@ class Calibration:
         on vectors of three).
         """
         if len(counts) != len(self.offset):
-            raise ValueError(f"sample has {len(counts)} channels, calibration {self.source} wants {len(self.offset)}")
+            wanted = len(self.offset)
+            raise ValueError(f"sample has {len(counts)} channels, calibration {self.source} wants {wanted}")
         centred = tuple(map(sub, counts, self.offset))
         values = [sum(map(mul, row, centred)) for row in self.matrix]
         t = self.temperature

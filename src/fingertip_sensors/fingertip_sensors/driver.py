@@ -174,7 +174,7 @@ class SensorDriver:
                 continue
             self._set_state(LinkState.CONNECTED, f"opened {transport.description}", connected=True)
             self._decoder.reset()
-            self._sample_clock.reset()
+            self._sample_clock.reconnect()  # an outage still shows as a counter gap
             try:
                 if self._read_until_fault():
                     backoff = self._backoff_initial

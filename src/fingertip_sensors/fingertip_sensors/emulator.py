@@ -153,7 +153,7 @@ class SentFrame:
     values: tuple[float, ...]
     """The SI values a perfect driver recovers: the quantised counts through the calibration."""
     written_ns: int
-    """CLOCK_REALTIME just after the frame's last byte was written."""
+    """CLOCK_REALTIME just before the one write call that put the whole frame on the link."""
     damaged: bool
     delivered: bool
 
@@ -244,8 +244,11 @@ class Emulator:
     def emit(self) -> SentFrame:
         """Write the next frame now."""
         data, sent = self.frame_bytes()
+        # Stamped before the write: after it, this thread may wait for the GIL long enough that the
+        # driver has already published the frame (a frame could then seem to arrive before it left).
+        written_ns = time.time_ns()
         delivered = self.link.write(data)
-        sent = SentFrame(sent.sequence, sent.values, time.time_ns(), sent.damaged, delivered)
+        sent = SentFrame(sent.sequence, sent.values, written_ns, sent.damaged, delivered)
         self.stats.frames += 1
         self.stats.undelivered += not delivered
         self.log.append(sent)

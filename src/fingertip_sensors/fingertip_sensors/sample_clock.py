@@ -44,25 +44,42 @@ class SampleClock:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the anchor (the link was reopened or the device restarted)."""
+        """Forget the anchor and the counter (a new device, or one known to have restarted)."""
         self._last_seq: int | None = None
         self._n = 0
         self._offset_ns = 0.0
         self._last_receive_ns = 0
         self._last_stamp_ns = -1
+        self._reopened = False
+
+    def reconnect(self) -> None:
+        """The link was reopened: re-anchor time at the next sample, but keep the last counter.
+
+        A device that kept sampling while its link was down (an unplugged USB adapter, a cable)
+        shows the outage as a counter gap; the next sample counts it as lost when the gap fits the
+        time that passed (no more than ``elapsed x rate`` + slack) and that time is under half a
+        counter period (beyond it the 16-bit counter may have wrapped: the gap is ambiguous and is
+        not counted). A gap that does not fit is a device restart: nothing is counted.
+        """
+        self._reopened = True
 
     def stamp(self, sequence: int, receive_ns: int) -> Stamp:
         last = self._last_seq
         self._last_seq = sequence
         if last is None:
-            return self._anchor(receive_ns)
+            return self._anchor(receive_ns, 0)
         delta = (sequence - last) % self._modulus
         elapsed_s = max(0, receive_ns - self._last_receive_ns) / _NS
         plausible = elapsed_s * self._rate + self._slack * self._rate + 16
+        if self._reopened:
+            self._reopened = False
+            unambiguous = elapsed_s * self._rate < self._modulus // 2
+            lost = delta - 1 if unambiguous and 0 < delta <= plausible else 0
+            return self._anchor(receive_ns, lost)
         if delta == 0 or delta > self._modulus // 2 or delta > plausible:
             # Duplicate, backwards or impossible jump: the device restarted its counter.
             self.counter_jumps += 1
-            return self._anchor(receive_ns)
+            return self._anchor(receive_ns, 0)
         self._n += delta
         nominal = self._n * self._period_ns
         candidate = receive_ns - nominal
@@ -74,10 +91,10 @@ class SampleClock:
         self._last_stamp_ns = stamp
         return Stamp(stamp, delta - 1, False)
 
-    def _anchor(self, receive_ns: int) -> Stamp:
+    def _anchor(self, receive_ns: int, lost: int) -> Stamp:
         self._n = 0
         self._offset_ns = float(receive_ns)
         self._last_receive_ns = receive_ns
         stamp = max(receive_ns, self._last_stamp_ns + 1)
         self._last_stamp_ns = stamp
-        return Stamp(stamp, 0, True)
+        return Stamp(stamp, lost, True)

@@ -130,11 +130,18 @@ class ModelWrench:
     """
 
     def __init__(
-        self, scene: str | Path, outputs: Sequence[str], *, centre: bool, rate_hz: float, solver: str = "event"
+        self,
+        scene: str | Path,
+        outputs: Sequence[str],
+        *,
+        centre: bool,
+        rate_hz: float,
+        solver: str = "event",
     ) -> None:
         import numpy as np  # noqa: PLC0415  # only the model source needs numpy and the model
-        from fingertip_model import simulate  # noqa: PLC0415
         from fingertip_model.scene import load_scene  # noqa: PLC0415
+
+        from fingertip_model import simulate  # noqa: PLC0415
 
         if not rate_hz > 0:
             raise ValueError(f"rate_hz={rate_hz} must be positive")

@@ -317,7 +317,9 @@ _dle_pieces = st.one_of(
 
 @settings(max_examples=300, deadline=None)
 @given(pieces=st.lists(_dle_pieces, max_size=25), cuts=st.lists(st.integers(0, 600), max_size=6))
-def test_dle_decoder_agrees_with_the_byte_by_byte_rules(pieces: list[tuple[str, object]], cuts: list[int]) -> None:
+def test_dle_decoder_agrees_with_the_byte_by_byte_rules(
+    pieces: list[tuple[str, object]], cuts: list[int]
+) -> None:
     layout = FrameLayout(3)
     wire = _stream("dle", layout, _frames("dle", layout, 31, seed=5))
     data = b""

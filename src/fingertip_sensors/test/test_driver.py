@@ -170,20 +170,25 @@ def test_dropped_bytes_and_noise_are_survived(rig_factory: Callable[..., Rig]) -
 def test_unplug_and_replug_recovers_and_reanchors(rig_factory: Callable[..., Rig]) -> None:
     rig = rig_factory("micro_sensor", "hexline")
     rig.send(50)
+    last_before = rig.samples[-1].sequence
     rig.link.unplug()
     _wait_for(lambda: LinkState.DISCONNECTED in rig.states, "the driver to see the unplug")
+    unplugged = sum(not rig.emulator.emit().delivered for _ in range(30))  # the device keeps counting
     rig.link.plug()
     _wait_for(lambda: rig.driver.stats().connects >= 2, "the driver to reopen the port")
     rig.prime()
+    first_after = rig.samples[-1].sequence
+    assert rig.samples[-1].stamp_ns > rig.samples[-2].stamp_ns
     start = len(rig.samples)
     sent = rig.send(100)
     assert [s.sequence for s in rig.samples[start:]] == [f.sequence for f in sent]
     stats = rig.driver.stats()
     assert stats.state is LinkState.CONNECTED
     assert "pty" in stats.last_error or "serial" in stats.last_error
-    # Frames sent while unplugged were never on the wire; the reconnect re-anchors rather than
-    # counting them lost.
-    assert stats.lost_samples == 0
+    # Frames sent while unplugged (and any the reopened port flushed) show as the counter gap
+    # across the outage: exactly those are lost, and time is re-anchored.
+    assert unplugged == 30
+    assert stats.lost_samples == (first_after - last_before) % 65536 - 1 >= 30
 
 
 def test_silent_device_is_reported_then_resumes(rig_factory: Callable[..., Rig]) -> None:

@@ -354,3 +354,55 @@ def test_emulator_executable_feeds_a_driver_over_udp(graph: Graph, ros_env: dict
             process.terminate()
         for process in processes:
             process.wait(10)
+
+
+def test_emulator_unplugged_and_silent_are_reported_and_recovered(
+    graph: Graph, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    received: list[WrenchStamped] = []
+    subscription = graph.node.create_subscription(
+        WrenchStamped, "/emu/fingertip/micro_sensor/wrench", received.append, COUNTING_QOS
+    )
+    link = tmp_path / "micro"
+    ns = ["--ros-args", "-r", "__ns:=/emu"]
+    processes = [
+        subprocess.Popen(
+            [str(EXE / "sensor_emulator"), *ns, "-p", "sensor:=micro_sensor", "-p", f"link_path:={link}",
+             "-p", "source:=model"],
+            env=ros_env,
+        ),
+        subprocess.Popen(
+            [str(EXE / "micro_sensor_driver"), *ns, "-p", f"port:={link}", "-p", "diagnostics_period:=0.2",
+             "-p", "silence_timeout:=0.3", "-p", "reconnect_backoff_max:=0.2"],
+            env=ros_env,
+        ),
+    ]
+    boolean = ParameterType.PARAMETER_BOOL
+
+    def status() -> dict[str, str]:
+        return _latest_status(graph, "emu/micro_sensor_driver")
+
+    def streaming() -> None:
+        count = len(received)
+        _wait_for(lambda: len(received) > count + 100, "messages")
+        _wait_for(lambda: status().get("connection") == "connected", "a connected report")
+
+    try:
+        streaming()
+        # The model's centre cantilever: friction resisting the +x drag reads negative.
+        assert all(m.wrench.force.x <= 0.0 < m.wrench.force.z for m in received[-50:])
+        for name, fault in (("plugged", False), ("silent", True)):
+            result = _set(graph, "emu/sensor_emulator", name, ParameterValue(type=boolean, bool_value=fault))
+            assert result.successful, result.reason
+            expected = "disconnected" if name == "plugged" else "silent"
+            _wait_for(lambda e=expected: status().get("connection") == e, f"the {expected} report")
+            assert status()["level"] == "2"  # ERROR
+            _set(graph, "emu/sensor_emulator", name, ParameterValue(type=boolean, bool_value=not fault))
+            streaming()
+        assert int(status()["connects"]) >= 3
+    finally:
+        graph.node.destroy_subscription(subscription)
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.wait(10)

@@ -54,3 +54,29 @@ def test_clock_receive_time_fallback() -> None:
     clock = SampleClock(1000.0, use_counter=False)
     clock.stamp(0, 0)
     assert clock.stamp(1, 5 * MS).stamp_ns == 5 * MS
+
+
+def test_reconnect_counts_the_outage_gap_and_reanchors() -> None:
+    clock = SampleClock(1000.0)
+    clock.stamp(100, 0)
+    clock.stamp(101, 1 * MS)
+    clock.reconnect()
+    # 400 ms unplugged, the device kept counting: 102..499 never arrived.
+    back = clock.stamp(500, 400 * MS)
+    assert (back.lost, back.reanchored, back.stamp_ns) == (398, True, 400 * MS)
+    assert clock.stamp(501, 401 * MS).lost == 0
+    assert clock.counter_jumps == 0
+
+
+def test_reconnect_after_a_restart_or_a_long_outage_counts_nothing() -> None:
+    clock = SampleClock(1000.0)
+    clock.stamp(30000, 0)
+    clock.reconnect()
+    # The device restarted (counter near 0 after 100 ms): the gap does not fit the time.
+    assert clock.stamp(5, 100 * MS).lost == 0
+    clock.reconnect()
+    # 40 s away: beyond half a counter period the gap is ambiguous (the counter may have wrapped).
+    assert clock.stamp(1005, 40_100 * MS).lost == 0
+    assert clock.counter_jumps == 0
+    clock.reset()
+    assert clock.stamp(9000, 41_000 * MS).lost == 0

@@ -26,7 +26,9 @@ def _typed(frame_id: str, stamp_ns: int, values: tuple[float, ...]) -> object:
 
 
 # Every frame_id length modulo 8 (the padding before the doubles), and a non-ASCII one.
-@pytest.mark.parametrize("frame_id", ["", "a", "ab", "abc", "load", "micro", "sensor", "pd3_lin", "load_cell", "µ"])
+@pytest.mark.parametrize(
+    "frame_id", ["", "a", "ab", "abc", "load", "micro", "sensor", "pd3_lin", "load_cell", "µ"]
+)
 def test_bytes_match_rclpy_and_read_back(frame_id: str) -> None:
     stamp_ns, values = 1_797_000_000_123_456_789, (-0.25, 1.5, 3e-4)
     ours = WrenchCdr(frame_id, FIELDS).encode(stamp_ns, values)

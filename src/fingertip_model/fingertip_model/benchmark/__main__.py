@@ -21,7 +21,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-stability", action="store_true", help="leave out the stability matrix")
     p.add_argument("--no-growth", action="store_true", help="leave out the cost-growth study")
     p.add_argument("--solvers", default=None,
-                   help="comma-separated model solvers (default all: event,stepper,naive,radau,bdf,lsoda,quasistatic)")
+                   help="comma-separated model solvers (default all: "
+                        "event,stepper,naive,radau,bdf,lsoda,quasistatic)")
     return p
 
 
@@ -34,8 +35,9 @@ def main(argv: list[str] | None = None) -> int:
         os.execve(sys.executable, [sys.executable, "-m", "fingertip_model.benchmark", *args_list], env)
     args = _parser().parse_args(args_list)
 
-    from fingertip_model.benchmark.report import write_all
-    from fingertip_model.benchmark.run import Config, default_out, run_benchmark
+    # Only now, with the thread variables in place, may numpy (imported by these) load.
+    from fingertip_model.benchmark.report import write_all  # noqa: PLC0415
+    from fingertip_model.benchmark.run import Config, default_out, run_benchmark  # noqa: PLC0415
 
     out = args.out or default_out()
     solvers = tuple(s.strip() for s in args.solvers.split(",")) if args.solvers else Config.solvers

@@ -16,11 +16,18 @@ from numpy.typing import NDArray
 
 __all__ = ["explicit_floor_ns"]
 
+_numba: Any
+try:  # numba is optional; without it there is no compiled floor to measure
+    import numba as _numba
+except ImportError:  # pragma: no cover - numba is in the lock file
+    _numba = None
+
 FloatArray = NDArray[np.float64]
 
 
-def _explicit_steps(u: FloatArray, v: FloatArray, m: FloatArray, kb: FloatArray, ks: float,
-                    lim: FloatArray, dt: float, s0: float, sd: float, steps: int) -> float:
+def _explicit_steps(  # noqa: PLR0917 - a numba kernel takes its arrays positionally
+        u: FloatArray, v: FloatArray, m: FloatArray, kb: FloatArray, ks: float,
+        lim: FloatArray, dt: float, s0: float, sd: float, steps: int) -> float:
     n = u.shape[0]
     s = s0
     for _ in range(steps):
@@ -41,30 +48,29 @@ def _explicit_steps(u: FloatArray, v: FloatArray, m: FloatArray, kb: FloatArray,
     return s
 
 
-_compiled: Any = None
+# The compiled kernel, built on first use (a one-slot cache, hence the dict).
+_compiled: dict[str, Any] = {}
 
 
 def explicit_floor_ns(n: int, steps: int, *, repeats: int = 5) -> dict[str, Any] | None:
     """Median CPU nanoseconds per cantilever per explicit step at ``n`` ends (None w/o numba)."""
-    global _compiled
-    try:
-        import numba
-    except ImportError:
+    if _numba is None:
         return None
     t0 = time.process_time()
-    if _compiled is None:
-        _compiled = numba.njit(cache=True, nogil=True)(_explicit_steps)
+    if "kernel" not in _compiled:
+        _compiled["kernel"] = _numba.njit(cache=True, nogil=True)(_explicit_steps)
+    kernel = _compiled["kernel"]
     u = np.zeros(n)
     v = np.zeros(n)
     m = np.full(n, 3e-5)
     kb = np.full(n, 2.0)
     lim = np.full(n, 1e-2)
-    _compiled(u, v, m, kb, 600.0, lim, 1e-7, 0.0, 2e-3, 1)
+    kernel(u, v, m, kb, 600.0, lim, 1e-7, 0.0, 2e-3, 1)
     compile_s = time.process_time() - t0
     runs = []
     for _ in range(repeats):
         t0 = time.process_time()
-        _compiled(u, v, m, kb, 600.0, lim, 1e-7, 0.0, 2e-3, steps)
+        kernel(u, v, m, kb, 600.0, lim, 1e-7, 0.0, 2e-3, steps)
         runs.append(time.process_time() - t0)
     med = float(np.median(runs))
     return {"n": n, "steps": steps, "median_s": med, "ns_per_cantilever_step": med / (n * steps) * 1e9,

@@ -17,8 +17,9 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from fingertip_model.result import Result
 from numpy.typing import NDArray
+
+from fingertip_model.result import Result
 
 __all__ = ["Errors", "compare", "default_grid", "stick_slip_events"]
 

@@ -1,3 +1,4 @@
+# ruff: noqa: PLC0415 - mujoco is an optional benchmark dependency, imported only when used
 """Peer: the same cantilever chain in MuJoCo (benchmark dependency only, never a runtime one).
 
 Mapping of the chain onto MJCF:
@@ -28,12 +29,13 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
+
 from fingertip_model.benchmark.scenes import explicit_limit
 from fingertip_model.chain import Chain
 from fingertip_model.energy import energy_from_samples
 from fingertip_model.result import Result, first_slip_times, gross_slip_time
 from fingertip_model.scene import Scene
-from numpy.typing import NDArray
 
 __all__ = ["MujocoSettings", "mujoco_available", "mujoco_version", "solve_mujoco"]
 

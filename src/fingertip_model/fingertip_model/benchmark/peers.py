@@ -16,6 +16,9 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from fingertip_model.benchmark.peer_mujoco import MujocoSettings, mujoco_version
+from fingertip_model.benchmark.peer_siconos import siconos_status
+
 __all__ = ["MUJOCO_PIN", "prepare_peers"]
 
 MUJOCO_PIN = "mujoco==3.3.7"
@@ -27,8 +30,6 @@ def _tail(text: str) -> str:
 
 
 def _mujoco(install: bool, log: Callable[[str], None]) -> dict[str, Any]:
-    from fingertip_model.benchmark.peer_mujoco import MujocoSettings, mujoco_version
-
     info: dict[str, Any] = {"pin": MUJOCO_PIN, "installed_now": False}
     if mujoco_version() is None and install:
         log(f"  installing {MUJOCO_PIN} into {sys.prefix} ...")
@@ -49,8 +50,6 @@ def _mujoco(install: bool, log: Callable[[str], None]) -> dict[str, Any]:
 
 
 def _siconos(install: bool, log: Callable[[str], None]) -> dict[str, Any]:
-    from fingertip_model.benchmark.peer_siconos import siconos_status
-
     info: dict[str, Any] = {"package": "python3-siconos (Debian)", "installed_now": False}
     ok, detail = siconos_status()
     if not ok and install:

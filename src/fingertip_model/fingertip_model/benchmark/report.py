@@ -7,6 +7,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 __all__ = ["targets", "write_all"]
 
 _AXES = [("first_slip", "max first-slip time error [s]"), ("gross_slip", "t_A error [s]"),
@@ -107,9 +109,11 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
         out.append({"target": "event-driven >= 100x faster than scipy solve_ivp at equal first-slip error, "
                               "and reaches errors scipy cannot",
                     "measured": f"event {ev_cpu:.3g} s CPU, first-slip error <= {ev_err:.2g} s (independent "
-                                f"check); scipy's smallest first-slip error {_err(best_scipy, 'first_slip'):.3g} s "
+                                "check); scipy's smallest first-slip error "
+                                f"{_err(best_scipy, 'first_slip'):.3g} s "
                                 f"({best_scipy['label']}, {_cpu(best_scipy):.3g} s): speed-up "
-                                f"{_cpu(best_scipy) / ev_cpu:.3g}x there; smallest speed-up over all scipy runs "
+                                f"{_cpu(best_scipy) / ev_cpu:.3g}x there; smallest speed-up over "
+                                f"all scipy runs "
                                 f"{worst[0]:.3g}x ({worst[1]}, error {worst[2]:.3g} s)",
                     "met": met})
     else:
@@ -132,7 +136,8 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
             lvl = _err(best, "trajectory")
             c2, n2 = _cost_at(wp, "stepper", "trajectory", lvl)
             if c2 is not None:
-                detail = (f"; at MuJoCo's best trajectory error {lvl:.3g} ({best['label']}, {_cpu(best):.3g} s) "
+                detail = (f"; at MuJoCo's best trajectory error {lvl:.3g} ({best['label']}, "
+                          f"{_cpu(best):.3g} s) "
                           f"the stepper needs {c2:.3g} s ({n2}): {_cpu(best) / c2:.3g}x")
         out.append({"target": "online stepper >= 10x faster than MuJoCo at trajectory error 1e-6",
                     "measured": f"stepper: {st_note if st_cost is None else f'{st_cost:.3g} s'}; MuJoCo: "
@@ -175,8 +180,6 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
         rss = (big["maxrss_kib"] - big["baseline_maxrss_kib"]) / 1024
         slope = None
         if len(mem) >= 2:
-            import numpy as np
-
             pts = [(m["n"], m["tracemalloc_peak_bytes"]) for m in mem if m["n"] >= 100]
             if len(pts) >= 2:
                 slope = float(np.polyfit(np.log([p[0] for p in pts]), np.log([p[1] for p in pts]), 1)[0])
@@ -197,7 +200,8 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
 
 def _passes(cell: dict[str, Any]) -> bool:
     h = cell.get("health", {})
-    return cell.get("status") == "ok" and bool(h.get("finished")) and not h.get("nan") and bool(h.get("bounded"))
+    return (cell.get("status") == "ok" and bool(h.get("finished")) and not h.get("nan")
+            and bool(h.get("bounded")))
 
 
 def _why(cell: dict[str, Any]) -> str:
@@ -232,10 +236,11 @@ def _stability_cell(cell: dict[str, Any]) -> str:
 
 # ------------------------------------------------------------------ plots
 def _plots(report: dict[str, Any], out: Path) -> list[str]:
-    import matplotlib
+    # matplotlib loads only here, and its Agg backend must be chosen before pyplot imports.
+    import matplotlib  # noqa: PLC0415
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415
 
     files: list[str] = []
     wp = _ok_rows(report.get("work_precision", []))
@@ -326,14 +331,17 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                  "(`results.json` holds all of them). Do not edit by hand: rerun.\n")
     parts.append(f"```\n{command}\n```\n")
     parts.append(f"- Machine: {m['cpu_model']}, {m['cores_usable']} usable cores of {m['cores_total']}, "
-                 f"{_fmt((m.get('memory_bytes') or 0) / 2**30)} GiB RAM, {m['platform']}; load average at start "
+                 f"{_fmt((m.get('memory_bytes') or 0) / 2**30)} GiB RAM, {m['platform']}; load "
+                 f"average at start "
                  f"{', '.join(_fmt(x, 2) for x in m['load_average_at_start'])}.")
-    parts.append(f"- Python {m['python']}, numpy {v.get('numpy')}, scipy {v.get('scipy')}, numba {v.get('numba')}, "
+    parts.append(f"- Python {m['python']}, numpy {v.get('numpy')}, scipy {v.get('scipy')}, numba "
+                 f"{v.get('numba')}, "
                  f"matplotlib {v.get('matplotlib')}, mujoco {v.get('mujoco')}; Siconos: "
                  f"{report.get('peers', {}).get('siconos', {}).get('version', 'not available')}.")
     parts.append(f"- Run {report['date_utc'] if 'date_utc' in report else m['date_utc']}, "
                  f"{report['elapsed_wall_s']:.0f} s wall in all.")
-    parts.append("- Timing: process CPU time (`time.process_time`), median of up to 5 runs after one excluded "
+    parts.append("- Timing: process CPU time (`time.process_time`), median of up to 5 runs after "
+                 "one excluded "
                  "warm-up run (fewer when a run is slow: the runs are listed in results.json). The machine "
                  "is **shared** (2 cores; other engineers' tests ran at the same time), so wall time is "
                  "meaningless here and CPU time carries some noise from cache and memory contention. BLAS "
@@ -390,8 +398,7 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
             rows.append([r["label"], "—", r.get("message", r.get("status", "")), "", "", "", "", "", "", ""])
             continue
         e = r.get("errors", {})
-        h = r.get("health", {})
-        flag = "" if (h.get("finished") and not h.get("nan") and h.get("bounded")) else " (FAIL: " + _why(r) + ")"
+        flag = "" if _passes(r) else " (FAIL: " + _why(r) + ")"
         nruns = len(r["cpu"].get("runs_s", [])) or 1
         rows.append([r["label"] + flag, f"{_fmt(r['cpu']['median_s'])} ({nruns})", _fmt(e.get("first_slip")),
                      _fmt(e.get("gross_slip")), _fmt(e.get("friction_rms")), _fmt(e.get("trajectory")),
@@ -409,12 +416,14 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                             for k, v in onl.items()]))
     comp = report.get("compile", {})
     if comp:
-        parts.append(f"\nnumba, fresh interpreter: compile with an empty cache {_fmt(comp.get('compile_s'))} s, "
+        parts.append(f"\nnumba, fresh interpreter: compile with an empty cache "
+                     f"{_fmt(comp.get('compile_s'))} s, "
                      f"load from the cache {_fmt(comp.get('cached_s'))} s (backend {comp.get('backend')}). "
                      "These are excluded from every timing above (warm-up).\n")
     ex = report.get("explicit", {})
     if ex:
-        parts.append("\nPer cantilever per step, compiled loops only (stepper: `OnlineStepper.advance`, nothing "
+        parts.append("\nPer cantilever per step, compiled loops only (stepper: "
+                     "`OnlineStepper.advance`, nothing "
                      "recorded; floor: `benchmark/floor.py`, semi-implicit Euler with sign friction):\n")
         parts.append(_md_table(["N", "n", "steps", "stepper [ns]", "explicit floor [ns]", "ratio"],
                                [[str(r["N"]), str(r["n"]), str(r["steps"]), _fmt(r["stepper_ns"]),
@@ -449,13 +458,15 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
         parts.append(_md_table(["solver"] + [f"N={x} (n={2 * x + 1})" for x in ns] + ["exponent"], table))
         mem = cg.get("memory", [])
         if mem:
-            parts.append("\nPeak memory of one run, each in a fresh interpreter (tracemalloc: allocations during "
+            parts.append("\nPeak memory of one run, each in a fresh interpreter (tracemalloc: "
+                         "allocations during "
                          "the call; RSS: whole-process max RSS, and its growth over the interpreter with "
                          "everything imported and the kernels loaded):\n")
             parts.append(_md_table(["solver", "N", "n", "tracemalloc peak [MiB]", "max RSS [MiB]",
                                     "RSS growth [MiB]"],
                                    [[m["solver"], str(m["N"]), str(m["n"]),
-                                     _fmt(m["tracemalloc_peak_bytes"] / 2**20) if m.get("status") == "ok" else m.get("message", ""),
+                                     _fmt(m["tracemalloc_peak_bytes"] / 2**20) if m.get("status") == "ok"
+                                     else m.get("message", ""),
                                      _fmt(m["maxrss_kib"] / 1024) if m.get("status") == "ok" else "",
                                      _fmt((m["maxrss_kib"] - m["baseline_maxrss_kib"]) / 1024)
                                      if m.get("status") == "ok" else ""] for m in mem]))
@@ -465,27 +476,35 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
     if stab:
         parts.append("## Stability matrix\n")
         parts.append(f"Each solver at its default setting, CPU capped at {stab['cap_s']:g} s wall per cell "
-                     "(one run, no repeat). Cell: ok (finished, no NaN, max |X| within 10x (drag travel + l0)), "
+                     "(one run, no repeat). Cell: ok (finished, no NaN, max |X| within 10x (drag "
+                     "travel + l0)), "
                      "CPU s, energy residual E, order of first slip equal (=) or not (≠) to the reference "
-                     "(ends slipping within 0.1 % of the run of each other count as ties); FAIL with the reason "
+                     "(ends slipping within 0.1 % of the run of each other count as ties); FAIL "
+                     "with the reason "
                      "otherwise.\n")
         cols = list(dict.fromkeys(k for r in stab["rows"] for k in r["cells"]))
-        table = [[f"{r['key']} (n={r['n']})", r["stresses"]] + [_stability_cell(r["cells"].get(c, {})) for c in cols]
+        table = [[f"{r['key']} "
+                  f"(n={r['n']})", r["stresses"]] + [_stability_cell(r["cells"].get(c, {})) for c in cols]
                  for r in stab["rows"]]
-        parts.append(_md_table(["scene", "what it stresses"] + cols, table))
-        parts.append("\nReference per scene: " + "; ".join(f"{r['key']}: {r['reference']}" for r in stab["rows"])
+        parts.append(_md_table(["scene", "what it stresses", *cols], table))
+        parts.append("\nReference per scene: " + "; ".join(f"{r['key']}: "
+                                                           f"{r['reference']}" for r in stab["rows"])
                      + "\n")
 
     peers = report.get("peers", {})
     parts.append("## Peers and their settings\n")
     mj = peers.get("mujoco", {})
     if mj.get("available"):
-        parts.append(f"- MuJoCo {mj['version']} ({mj['pin']}{', installed by this run' if mj.get('installed_now') else ''}): "
+        parts.append(f"- MuJoCo {mj['version']} "
+                     f"({mj['pin']}{', installed by this run' if mj.get('installed_now') else ''}): "
                      "free ends on slide joints, bending and link springs as fixed tendons with stiffness, "
                      "`frictionloss = mu F_n`, the base a slide joint with armature 1e12 started at v. "
-                     f"Settings that make the comparison fair: {json.dumps(mj['settings'])} (solreffriction's time "
-                     "constant is 2 timesteps, the minimum MuJoCo accepts; impedance 0.9999, the maximum; noslip "
-                     "post-solver on). Without them (the row 'default friction') stiction does not hold. Timed "
+                     f"Settings that make the comparison fair: {json.dumps(mj['settings'])} "
+                     f"(solreffriction's time "
+                     "constant is 2 timesteps, the minimum MuJoCo accepts; impedance 0.9999, the "
+                     "maximum; noslip "
+                     "post-solver on). Without them (the row 'default friction') stiction does not "
+                     "hold. Timed "
                      "runs step in C (`mj_step(nstep)`); the accuracy run reads the stick state after every "
                      "step (`efc_state`, QUADRATIC = inside the friction bound) on the same deterministic "
                      "trajectory.")

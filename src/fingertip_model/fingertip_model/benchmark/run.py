@@ -7,8 +7,13 @@ available: ..."), and never holds a number it did not measure.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import os
 import signal
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -22,12 +27,23 @@ from fingertip_model import simulate
 from fingertip_model.benchmark import harness
 from fingertip_model.benchmark.floor import explicit_floor_ns
 from fingertip_model.benchmark.measures import Errors, compare, default_grid
-from fingertip_model.benchmark.scenes import BenchScene, cost_growth_scene, paper_scene, stability_scenes
+from fingertip_model.benchmark.peer_mujoco import MujocoSettings, solve_mujoco
+from fingertip_model.benchmark.peer_siconos import solve_siconos
+from fingertip_model.benchmark.peers import prepare_peers
+from fingertip_model.benchmark.scenes import (
+    BenchScene,
+    cost_growth_scene,
+    explicit_limit,
+    paper_scene,
+    stability_scenes,
+)
+from fingertip_model.benchmark.verify import check_reference
 from fingertip_model.chain import Chain
 from fingertip_model.result import Result
 from fingertip_model.scene import Scene
+from fingertip_model.stepper import OnlineStepper
 
-__all__ = ["Config", "run_benchmark"]
+__all__ = ["Config", "health", "run_benchmark"]
 
 
 @dataclass(frozen=True)
@@ -43,7 +59,7 @@ class Config:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-class _Timeout(Exception):
+class _TimeoutError(Exception):
     pass
 
 
@@ -51,7 +67,7 @@ class _Timeout(Exception):
 def _alarm(seconds: float) -> Iterator[None]:
     """Interrupt in-process Python code after ``seconds`` (for results that must stay here)."""
     def handler(signum: int, frame: object) -> None:
-        raise _Timeout(f"timed out after {seconds:g} s")
+        raise _TimeoutError(f"timed out after {seconds:g} s")
 
     old = signal.signal(signal.SIGALRM, handler)
     signal.setitimer(signal.ITIMER_REAL, seconds)
@@ -63,12 +79,10 @@ def _alarm(seconds: float) -> Iterator[None]:
 
 
 def _scene_fields(scene: Scene) -> dict[str, Any]:
-    import dataclasses
-
     return {f.name: getattr(scene, f.name) for f in dataclasses.fields(scene)}
 
 
-def _health(result: Result, scene: Scene) -> dict[str, Any]:
+def health(result: Result, scene: Scene) -> dict[str, Any]:
     """Finished, NaN-free and bounded, judged from the result itself."""
     finite = bool(np.all(np.isfinite(result.position)) and np.all(np.isfinite(result.friction)))
     finished = bool(result.time.size and result.time[-1] >= scene.duration * (1 - 1e-9) - 1e-12
@@ -88,11 +102,11 @@ def _small_stats(stats: dict[str, Any]) -> dict[str, Any]:
 
 
 def _measure_model_solver(scene: Scene, solver: str, options: dict[str, Any], reference: Result | None,
-                          grid: np.ndarray, budget_s: float, repeats: int) -> dict[str, Any]:
+                          grid: np.ndarray, *, budget_s: float, repeats: int) -> dict[str, Any]:
     """Body of one cell, run in a forked child."""
     timing, result = harness.time_cpu(lambda: simulate(scene, solver=solver, **options),
                                       repeats=repeats, budget_s=budget_s)
-    out: dict[str, Any] = {"cpu": timing.to_json(), "health": _health(result, scene),
+    out: dict[str, Any] = {"cpu": timing.to_json(), "health": health(result, scene),
                            "stats": _small_stats(result.stats),
                            "gross_slip_time": None if math.isnan(result.gross_slip_time)
                            else result.gross_slip_time,
@@ -118,7 +132,7 @@ def _reference(scene: Scene, cap_s: float) -> tuple[Result | None, str]:
     try:
         with _alarm(cap_s):
             return simulate(scene, solver="event"), "event"
-    except _Timeout as exc:
+    except _TimeoutError as exc:
         return None, f"event solver: {exc}"
     except Exception as exc:
         return None, f"event solver: {type(exc).__name__}: {exc}"
@@ -128,7 +142,7 @@ def _fallback_reference(scene: Scene, cap_s: float, dt: float) -> tuple[Result |
     try:
         with _alarm(cap_s):
             return simulate(scene, solver="stepper", dt=dt), f"stepper dt={dt:g} s"
-    except _Timeout as exc:
+    except _TimeoutError as exc:
         return None, f"stepper dt={dt:g}: {exc}"
     except Exception as exc:
         return None, f"stepper: {type(exc).__name__}: {exc}"
@@ -160,12 +174,14 @@ def _work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarr
     plan += [("stepper", {"dt": dt, "record_every": _record_every(scene.duration, dt)}) for dt in steps]
     naive = [1e-4] if q else [2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6]
     plan += [("naive", {"dt": dt, "record_every": _record_every(scene.duration, dt)}) for dt in naive]
-    tols = [1e-4] if q else [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
+    # rtol = 1e-8 needs 30 to 70 s CPU per run here (measured while writing this): over the
+    # 10-minute budget of the whole benchmark, so the sweep stops at 1e-7.
+    tols = [1e-4] if q else [1e-3, 1e-4, 1e-5, 1e-6, 1e-7]
     for method in ("radau", "bdf", "lsoda"):
         plan += [(method, {"rtol": rt}) for rt in tols]
     plan.append(("quasistatic", {}))
-    cap = 20.0 if q else 60.0
-    budget = 1.0 if q else 6.0
+    cap = 20.0 if q else 45.0
+    budget = 1.0 if q else 4.0
     repeats = 2 if q else 5
     rows: list[dict[str, Any]] = []
     given_up: dict[str, str] = {}
@@ -179,7 +195,7 @@ def _work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarr
             continue
         cfg.log(f"  work-precision: {label}")
         cell = _cell(label, lambda s=solver, o=options: _measure_model_solver(  # type: ignore[misc]
-            scene, s, o, reference, grid, budget, repeats), cap)
+            scene, s, o, reference, grid, budget_s=budget, repeats=repeats), cap)
         cell.update({"solver": solver, "options": options})
         rows.append(cell)
         if cell["status"] == "timeout":
@@ -195,8 +211,6 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
         return rows
     q = cfg.quick
     if peers.get("mujoco", {}).get("available"):
-        from fingertip_model.benchmark.peer_mujoco import MujocoSettings, solve_mujoco
-
         steps = [1e-4] if q else [1e-4, 5e-5, 2e-5, 1e-5, 5e-6]
         for dt in steps:
             settings = MujocoSettings(timestep=dt)
@@ -205,9 +219,9 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
 
             def body(st: MujocoSettings = settings) -> dict[str, Any]:
                 timing, _ = harness.time_cpu(lambda: solve_mujoco(scene, st), repeats=3,
-                                             budget_s=1.0 if q else 8.0)
+                                             budget_s=1.0 if q else 4.0)
                 accurate = solve_mujoco(scene, st, per_step_states=True)
-                return {"cpu": timing.to_json(), "health": _health(accurate, scene),
+                return {"cpu": timing.to_json(), "health": health(accurate, scene),
                         "errors": compare(accurate, reference, grid).to_json(),
                         "stats": _small_stats(accurate.stats), "settings": st.to_json(),
                         "gross_slip_time": None if math.isnan(accurate.gross_slip_time)
@@ -226,7 +240,7 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
             def loose_body() -> dict[str, Any]:
                 timing, _ = harness.time_cpu(lambda: solve_mujoco(scene, loose), repeats=3, budget_s=4.0)
                 accurate = solve_mujoco(scene, loose, per_step_states=True)
-                return {"cpu": timing.to_json(), "health": _health(accurate, scene),
+                return {"cpu": timing.to_json(), "health": health(accurate, scene),
                         "errors": compare(accurate, reference, grid).to_json(),
                         "settings": loose.to_json()}
 
@@ -234,9 +248,7 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
             cell.update({"solver": "mujoco-default-friction", "options": {"dt": 1e-4}})
             rows.append(cell)
     if peers.get("siconos", {}).get("available"):
-        from fingertip_model.benchmark.peer_siconos import solve_siconos
-
-        plan = [(1e-3, 1.0)] if q else [(1e-3, 1.0), (1e-3, 0.5), (2e-4, 1.0), (1e-4, 1.0)]
+        plan = [(1e-3, 1.0)] if q else [(1e-3, 1.0), (1e-3, 0.5), (2e-4, 1.0)]
         for dt, theta in plan:
             label = f"siconos dt={dt:g} theta={theta:g}"
             cfg.log(f"  work-precision: {label}")
@@ -247,10 +259,10 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
                 rows.append({"solver": "siconos", "options": {"dt": dt, "theta": theta}, "label": label,
                              "status": "error", "message": f"{type(exc).__name__}: {exc}"})
                 continue
-            ref = reference if not q else reference
+            ref = reference
             rows.append({"solver": "siconos", "options": {"dt": dt, "theta": theta}, "label": label,
                          "status": "ok", "cpu": {"median_s": cpu, "runs_s": [cpu], "warmup_s": 0.0},
-                         "health": _health(result, short),
+                         "health": health(result, short),
                          "errors": compare(result, ref, grid).to_json(),
                          "stats": _small_stats(result.stats),
                          "gross_slip_time": None if math.isnan(result.gross_slip_time)
@@ -260,8 +272,6 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
 
 def _online_cost(cfg: Config) -> dict[str, Any]:
     """CPU per call of OnlineStepper.step (the online node's path) and of the compiled run."""
-    from fingertip_model.stepper import OnlineStepper
-
     out: dict[str, Any] = {}
     cases = [("paper", paper_scene())]
     big = 50 if cfg.quick else 1000
@@ -293,19 +303,15 @@ def _online_cost(cfg: Config) -> dict[str, Any]:
 
 def _compile_time(cfg: Config) -> dict[str, Any]:
     """numba's compile time (empty cache) and cache-load time, each in a fresh interpreter."""
-    import os
-    import subprocess
-    import sys
-    import tempfile
-
     code = ("import time; t0=time.process_time(); from fingertip_model.stepper import OnlineStepper;"
             "from fingertip_model.chain import Chain; from fingertip_model.scene import load_scene;"
             "c=Chain.from_scene(load_scene('paper')); t1=time.process_time(); s=OnlineStepper(c, 1e-3);"
             "s.step(2e-6, 2e-3); print(time.process_time()-t1, s.backend)")
     out: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="fingertip-numba-") as tmp:
-        for key, env_extra in (("compile_s", {"NUMBA_CACHE_DIR": tmp}), ("cached_s", {"NUMBA_CACHE_DIR": tmp})):
-            env = {**os.environ, **env_extra}
+        # The same empty cache folder twice: the first run compiles into it, the second loads.
+        for key in ("compile_s", "cached_s"):
+            env = {**os.environ, "NUMBA_CACHE_DIR": tmp}
             proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                                   env=env, timeout=120, check=False)
             if proc.returncode == 0:
@@ -337,9 +343,7 @@ def _cost_growth(cfg: Config) -> dict[str, Any]:
                 continue
             opts = dict(options)
             if opts.get("dt") == "half_limit":
-                from fingertip_model.solvers.naive import stability_limit
-
-                opts["dt"] = 0.5 * stability_limit(chain)
+                opts["dt"] = 0.5 * explicit_limit(chain)
             row: dict[str, Any] = {"solver": solver, "N": big_n, "n": chain.n, "options": opts,
                                    "duration": duration}
             if solver in stopped:
@@ -348,7 +352,7 @@ def _cost_growth(cfg: Config) -> dict[str, Any]:
                 continue
             cfg.log(f"  cost growth: {solver} N={big_n}")
             cell = _cell(f"{solver} N={big_n}", lambda s=solver, o=opts, sc=scene: _measure_model_solver(  # type: ignore[misc]
-                sc, s, o, None, np.zeros(0), 2.0 if not q else 0.5, 3), cap)
+                sc, s, o, None, np.zeros(0), budget_s=2.0 if not q else 0.5, repeats=3), cap)
             row.update(cell)
             rows.append(row)
             if cell["status"] != "ok":
@@ -399,8 +403,6 @@ def _explicit_comparison(cfg: Config) -> dict[str, Any]:
     timed through ``simulate`` on the paper chain only: at large n its set-up computes a dense
     eigenvalue problem (O(n^3)) that would swamp the per-step figure.
     """
-    from fingertip_model.stepper import OnlineStepper
-
     sizes = [6, 50] if cfg.quick else [6, 500, 5000]
     out: dict[str, Any] = {"rows": []}
     for big_n in sizes:
@@ -464,8 +466,9 @@ def _stability(cfg: Config, peers: dict[str, Any]) -> dict[str, Any]:
                 f"{ref_note}; no reference ({fallback})"
             reference = fb
         tasks: list[tuple[str, Callable[[], dict[str, Any]]]] = [
-            (solver, lambda s=solver, o=options: _measure_model_solver(  # type: ignore[misc]
-                scene, s, o, reference, grid, 0.2, 1)) for solver, _label, options in solvers]
+            (solver, lambda s=solver, o=options, sc=scene, r=reference, g=grid: (  # type: ignore[misc]
+                _measure_model_solver(sc, s, o, r, g, budget_s=0.2, repeats=1)))
+            for solver, _label, options in solvers]
         outcomes = harness.isolated_many(tasks, cap, workers)
         cells: dict[str, Any] = {}
         for solver, label, _options in solvers:
@@ -477,25 +480,23 @@ def _stability(cfg: Config, peers: dict[str, Any]) -> dict[str, Any]:
                 cell["message"] = o.message.strip().splitlines()[0] if o.message else o.status
             cells[solver] = cell
         if cfg.peers:
-            cells.update(_stability_peers(cfg, bench, reference, grid, peers, cap))
+            cells.update(_stability_peers(bench, reference, grid, peers, cap=cap))
         rows.append({"key": bench.key, "stresses": bench.stresses, "n": n, "reference": ref_note,
                      "cells": cells})
     return {"rows": rows, "cap_s": cap, "workers": workers}
 
 
-def _stability_peers(cfg: Config, bench: BenchScene, reference: Result | None, grid: np.ndarray,
-                     peers: dict[str, Any], cap: float) -> dict[str, Any]:
+def _stability_peers(bench: BenchScene, reference: Result | None, grid: np.ndarray,
+                     peers: dict[str, Any], *, cap: float) -> dict[str, Any]:
     out: dict[str, Any] = {}
     scene = bench.scene
     if peers.get("mujoco", {}).get("available"):
-        from fingertip_model.benchmark.peer_mujoco import MujocoSettings, solve_mujoco
-
         st = MujocoSettings(timestep=1e-4)
 
         def body() -> dict[str, Any]:
             timing, result = harness.time_cpu(lambda: solve_mujoco(scene, st), repeats=1, budget_s=0.5,
                                               warmup=False)
-            cell: dict[str, Any] = {"cpu": timing.to_json(), "health": _health(result, scene),
+            cell: dict[str, Any] = {"cpu": timing.to_json(), "health": health(result, scene),
                                     "energy_residual": result.energy.relative_residual}
             if reference is not None:
                 cell["errors"] = compare(result, reference, grid).to_json()
@@ -503,8 +504,6 @@ def _stability_peers(cfg: Config, bench: BenchScene, reference: Result | None, g
 
         out["mujoco"] = _cell("mujoco dt=1e-4", body, cap)
     if peers.get("siconos", {}).get("available"):
-        from fingertip_model.benchmark.peer_siconos import solve_siconos
-
         if Chain.from_scene(scene).n > 200:
             out["siconos"] = {"status": "skipped", "message": "not run: n > 200 (Python loop over "
                               "steps and a dense relay problem; over the cell cap)"}
@@ -513,7 +512,7 @@ def _stability_peers(cfg: Config, bench: BenchScene, reference: Result | None, g
                 result, cpu = solve_siconos(scene, dt=1e-3 * min(1.0, scene.duration / 3.0), theta=1.0,
                                             timeout_s=cap)
                 cell: dict[str, Any] = {"status": "ok", "cpu": {"median_s": cpu, "runs_s": [cpu]},
-                                        "health": _health(result, scene),
+                                        "health": health(result, scene),
                                         "energy_residual": result.energy.relative_residual}
                 if reference is not None:
                     cell["errors"] = compare(result, reference, grid).to_json()
@@ -528,9 +527,6 @@ def _stability_peers(cfg: Config, bench: BenchScene, reference: Result | None, g
 
 def run_benchmark(cfg: Config) -> dict[str, Any]:
     """Run every section and return the JSON-ready report."""
-    from fingertip_model.benchmark.peers import prepare_peers
-    from fingertip_model.benchmark.verify import check_reference
-
     t_start = time.perf_counter()
     cpu_start = time.process_time()
     report: dict[str, Any] = {"machine": harness.machine(), "quick": cfg.quick}
@@ -552,7 +548,8 @@ def run_benchmark(cfg: Config) -> dict[str, Any]:
     grid = default_grid(scene.duration, 1001 if cfg.quick else 3001)
     report["reference"] = {"solver": "event", "cpu": ref_timing.to_json(), "check": check.to_json(),
                            "gross_slip_time": reference.gross_slip_time,
-                           "first_slip_time": [None if math.isnan(t) else t for t in reference.first_slip_time],
+                           "first_slip_time": [None if math.isnan(t) else t
+                                               for t in reference.first_slip_time],
                            "slip_order": [int(k) for k in reference.slip_order],
                            "energy_residual": reference.energy.relative_residual,
                            "self_errors": compare(reference, reference, grid).to_json(),

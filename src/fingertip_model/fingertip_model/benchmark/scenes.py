@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import eigh_tridiagonal
 
 from fingertip_model.chain import Chain, contact_half_width
 from fingertip_model.scene import Scene, load_scene
@@ -33,16 +34,10 @@ def explicit_limit(chain: Chain) -> float:
 
     M^-1/2 K M^-1/2 is tridiagonal, so only its largest eigenvalue is computed, in O(n).
     """
-    from scipy.linalg import eigh_tridiagonal
-
     m = chain.mass
     if chain.n == 0 or np.any(m <= 0.0):
         return math.nan
-    k = chain.stiffness_matrix() if chain.n <= 2 else None
-    diag = chain.bending_stiffness + chain.link_stiffness * _path_degree(chain.n)
-    if k is not None:
-        diag = np.diag(k).copy()
-    d = diag / m
+    d = (chain.bending_stiffness + chain.link_stiffness * _path_degree(chain.n)) / m
     off = -chain.link_stiffness / np.sqrt(m[:-1] * m[1:])
     if chain.n == 1:
         lam = float(d[0])
@@ -53,11 +48,9 @@ def explicit_limit(chain: Chain) -> float:
 
 
 def _path_degree(n: int) -> NDArray[np.float64]:
+    """Diagonal of the path Laplacian: 1 at the ends, 2 inside, 0 for a single node."""
     deg = np.full(n, 2.0)
-    if n >= 1:
-        deg[0] = deg[-1] = 1.0
-    if n == 1:
-        deg[0] = 0.0
+    deg[0] = deg[-1] = 1.0 if n > 1 else 0.0
     return deg
 
 

@@ -1,3 +1,4 @@
+# ruff: noqa: PLC0415 - siconos exists only in the system Python that runs this file
 """Siconos run of one chain, executed by the *system* Python (Debian's python3-siconos).
 
 Standalone on purpose: it imports neither the project nor anything outside the standard
@@ -68,7 +69,7 @@ def main(job_path: str, out_path: str) -> None:
     osnspb = sk.Relay(int(job.get("relay_solver", sn.SICONOS_RELAY_LEMKE)))
     sim = sk.TimeStepping(nsds, td, osi, osnspb)
 
-    steps = int(round(duration / h))
+    steps = round(duration / h)
     stride = max(1, -(-steps // max_samples))
     rows = steps // stride + 1
     t_out = np.zeros(rows)

@@ -22,14 +22,17 @@ largest displacement, and the largest violation of each condition, relative to i
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from fingertip_model.chain import Chain
-from fingertip_model.scene import Scene
 from numpy.typing import NDArray
 from scipy.linalg import expm
+
+from fingertip_model.chain import Chain
+from fingertip_model.scene import Scene
+from fingertip_model.solvers.event import EventSolver
 
 __all__ = ["ReferenceCheck", "check_reference"]
 
@@ -65,10 +68,6 @@ def _time_error(residual: float, series: FloatArray, dtau: float) -> float:
 
 def check_reference(scene: Scene) -> ReferenceCheck:
     """Run the event solver on ``scene`` and re-integrate its schedule independently."""
-    import time
-
-    from fingertip_model.solvers.event import EventSolver
-
     t_start = time.process_time()
     chain = Chain.from_scene(scene)
     motion = scene.base_motion()
@@ -124,7 +123,7 @@ def check_reference(scene: Scene) -> ReferenceCheck:
         dtau = h / sub if h > 0 else 0.0
         z = np.concatenate([x[free], v[free], [1.0, 0.0]]) if nf else np.zeros(2)
         prop = expm(a * dtau) if nf and dtau > 0 else None
-        seg_t = seg.t0 + dtau * np.arange(sub + 1)
+        seg_t = np.asarray(seg.t0 + dtau * np.arange(sub + 1), dtype=np.float64)
         seg_x = np.repeat(x[None, :], sub + 1, axis=0)
         seg_v = np.zeros((sub + 1, n))
         if nf:
