@@ -395,8 +395,11 @@ def test_emulator_unplugged_and_silent_are_reported_and_recovered(
             result = _set(graph, "emu/sensor_emulator", name, ParameterValue(type=boolean, bool_value=fault))
             assert result.successful, result.reason
             expected = "disconnected" if name == "plugged" else "silent"
-            _wait_for(lambda e=expected: status().get("connection") == e, f"the {expected} report")
-            assert status()["level"] == "2"  # ERROR
+            # One report must say both: a second read could already show the next reconnect attempt.
+            _wait_for(
+                lambda e=expected: (report := status()).get("connection") == e and report["level"] == "2",
+                f"the {expected} report at level ERROR",
+            )
             _set(graph, "emu/sensor_emulator", name, ParameterValue(type=boolean, bool_value=not fault))
             streaming()
         assert int(status()["connects"]) >= 3
