@@ -29,7 +29,9 @@ def _wait_for(condition: Callable[[], bool], what: str, timeout_s: float = 10.0)
 
 
 class Rig:
-    def __init__(self, tmp: Path, sensor: str, codec: str, faults: Faults | None = None) -> None:
+    def __init__(
+        self, tmp: Path, sensor: str, codec: str, faults: Faults | None = None, silence_timeout_s: float = 2.0
+    ) -> None:
         self.calibration: Calibration = load_calibration(CONFIG / f"{sensor}.yaml")
         self.link = PtyLink(tmp / f"{sensor}-{codec}")
         self.link.plug()
@@ -56,7 +58,9 @@ class Rig:
             time.time_ns,
             self._on_sample,
             rate_hz=1000.0,
-            silence_timeout_s=0.2,
+            # Long by default: a busy host that starves the reader for a moment must not make a
+            # test about values or counters reopen the port under it; the silence test sets it short.
+            silence_timeout_s=silence_timeout_s,
             backoff_initial_s=0.02,
             backoff_max_s=0.1,
             on_state=lambda state, _reason: self.states.append(state),
@@ -98,8 +102,8 @@ class Rig:
 def rig_factory(tmp_path: Path) -> Iterator[Callable[..., Rig]]:
     rigs: list[Rig] = []
 
-    def make(sensor: str, codec: str, faults: Faults | None = None) -> Rig:
-        rigs.append(Rig(tmp_path, sensor, codec, faults))
+    def make(sensor: str, codec: str, faults: Faults | None = None, silence_timeout_s: float = 2.0) -> Rig:
+        rigs.append(Rig(tmp_path, sensor, codec, faults, silence_timeout_s))
         return rigs[-1]
 
     yield make
@@ -192,7 +196,7 @@ def test_unplug_and_replug_recovers_and_reanchors(rig_factory: Callable[..., Rig
 
 
 def test_silent_device_is_reported_then_resumes(rig_factory: Callable[..., Rig]) -> None:
-    rig = rig_factory("pd3", "dle")
+    rig = rig_factory("pd3", "dle", silence_timeout_s=0.2)
     rig.send(20)
     _wait_for(lambda: rig.driver.stats().state is LinkState.SILENT, "the silence to be reported")
     assert "no data" in rig.driver.stats().last_error
