@@ -12,6 +12,10 @@ a frame's last byte to the pty: to the DDS source timestamp of its message (the 
 took it: "on the wire"), to the DDS receive timestamp in this process's reader, and to this
 process's subscription callback (adds the subscriber's Python wake-up). All are CLOCK_REALTIME on
 one host. Then it turns on 1 % corrupted frames and checks that exactly those are lost.
+
+``--placement`` (default ``both``): ``pinned`` puts the driver alone on one CPU and this process
+(the emulator and the subscriber) on another (``sched_setaffinity``), ``unpinned`` lets them share
+every CPU; other work on the machine is not pinned, so the load average is printed with each run.
 """
 
 from __future__ import annotations
@@ -53,8 +57,47 @@ def _executable(name: str) -> Path:
 
 
 def _cpu_seconds(pid: int) -> float:
+    """User + system time of the whole process ``pid`` (all its threads, live or ended) [s]."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _thread_cpu(pid: int) -> dict[str, float]:
+    """User + system time per live thread of ``pid`` [s], keyed ``name[tid]``."""
+    times: dict[str, float] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            name = (task / "comm").read_text().strip()
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:  # the thread ended meanwhile
+            continue
+        times[f"{name}[{task.name}]"] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return times
+
+
+def _pin(pid: int, cpus: set[int]) -> None:
+    """Restrict every thread of process ``pid`` (and the threads they start later) to ``cpus``."""
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            os.sched_setaffinity(int(task.name), cpus)
+        except OSError:  # the thread ended meanwhile
+            continue
+
+
+def _placements(mode: str, available: set[int]) -> list[tuple[set[int] | None, set[int]]]:
+    """(the driver's CPUs, this process's CPUs) per run; the driver's None: wherever it may run.
+
+    Pinned: the driver alone on the first CPU this process may use, this process (the emulator
+    and the subscriber) on the second; unpinned: all of them share every CPU in ``available``.
+    """
+    cpus = sorted(available)
+    unpinned: tuple[set[int] | None, set[int]] = (None, available)
+    if len(cpus) < 2:
+        if mode != "unpinned":
+            print(f"benchmark: only CPU {cpus} available, cannot pin: running unpinned only")
+        return [unpinned]
+    pinned: tuple[set[int] | None, set[int]] = ({cpus[0]}, {cpus[1]})
+    return {"pinned": [pinned], "unpinned": [unpinned], "both": [pinned, unpinned]}[mode]
 
 
 @dataclass
@@ -141,9 +184,21 @@ def _fresh_report(probe: _Probe, node: str) -> dict[str, str]:
     return probe.diagnostics[f"/{node}"]
 
 
-def bench(sensor: str, duration_s: float, corrupt_s: float, rate_hz: float) -> None:
+def bench(
+    sensor: str,
+    duration_s: float,
+    corrupt_s: float,
+    rate_hz: float,
+    *,
+    driver_cpus: set[int] | None = None,
+    own_cpus: set[int] | None = None,
+) -> None:
+    """One driver's run; ``driver_cpus`` pins the driver (None: not pinned), ``own_cpus`` this
+    process, i.e. the emulator and the subscriber (None: as it is)."""
     exe, topic, calibration_name, codec = _SENSORS[sensor]
     calibration = load_calibration(shipped_calibration(calibration_name))
+    if own_cpus is not None:
+        _pin(os.getpid(), own_cpus)  # before the emulator's and the subscriber's threads start
     ramp = IndexedRamp(rate_hz, abs(calibration.matrix[-1][-1]), (-0.2, 1.5), _MODULUS)
     with tempfile.TemporaryDirectory() as tmp, _probe(topic) as probe:
         link = PtyLink(Path(tmp) / sensor)
@@ -156,6 +211,8 @@ def bench(sensor: str, duration_s: float, corrupt_s: float, rate_hz: float) -> N
         driver = subprocess.Popen(
             [str(_executable(exe)), *args, "-p", "diagnostics_period:=0.5"], stdout=log, stderr=log
         )
+        if driver_cpus is not None:
+            _pin(driver.pid, driver_cpus)  # it starts its threads later; they inherit the mask
         try:
             emulator.start()
             _wait(lambda: len(probe.received) > 100, f"messages from {exe}")
@@ -164,9 +221,15 @@ def bench(sensor: str, duration_s: float, corrupt_s: float, rate_hz: float) -> N
             lost0 = int(report["lost_samples"])
             bad0 = int(report["checksum_errors"]) + int(report["malformed_frames"])
             sent0, received0 = len(emulator.log), len(probe.received)
+            if driver_cpus is not None:
+                _pin(driver.pid, driver_cpus)  # again, in case a thread started before the first call
+            load0 = os.getloadavg()[0]
+            threads0 = _thread_cpu(driver.pid)
             cpu0, wall0 = _cpu_seconds(driver.pid), time.monotonic()
             time.sleep(duration_s)
             cpu1, wall1 = _cpu_seconds(driver.pid), time.monotonic()
+            threads1 = _thread_cpu(driver.pid)
+            load1 = os.getloadavg()[0]
             sent1 = len(emulator.log)
             time.sleep(0.5)
             report = _fresh_report(probe, exe)
@@ -177,7 +240,14 @@ def bench(sensor: str, duration_s: float, corrupt_s: float, rate_hz: float) -> N
             delays = _delays_ms(window, received, ramp)
             undelivered = sum(not f.delivered for f in window)
             cpu_share = 100.0 * (cpu1 - cpu0) / (wall1 - wall0)
-            print(f"== {exe} ({codec}, {calibration.sensor})")
+            cpus = sorted(os.sched_getaffinity(0))
+            placement = (
+                f"unpinned: driver, emulator and subscriber share CPUs {cpus}"
+                if driver_cpus is None
+                else f"pinned: driver on CPU {sorted(driver_cpus)}, emulator + subscriber on CPU {cpus}"
+            )
+            print(f"== {exe} ({codec}, {calibration.sensor}), {placement}")
+            print(f"  1-min load average: {load0:.2f} at the start, {load1:.2f} at the end of the clean run")
             rate = len(window) / (wall1 - wall0)
             print(f"  clean run: {wall1 - wall0:.1f} s, {len(window)} frames sent ({rate:.1f} Hz)")
             print(
@@ -187,7 +257,10 @@ def bench(sensor: str, duration_s: float, corrupt_s: float, rate_hz: float) -> N
             )
             print(f"  frames refused by the pty (reader starved): {undelivered}")
             print(f"  lost samples (driver counter): {lost1 - lost0}")
-            print(f"  driver process CPU: {cpu_share:.1f} % of one core")
+            print(f"  driver process CPU (user + system, all threads): {cpu_share:.1f} % of one core")
+            busy = sorted(((threads1[t] - threads0.get(t, 0.0), t) for t in threads1), reverse=True)
+            shares = ", ".join(f"{t} {100 * c / (wall1 - wall0):.1f} %" for c, t in busy[:3] if c > 0)
+            print(f"  busiest driver threads: {shares}")
             labels = ("message written by the driver", "message received by DDS here", "subscriber callback")
             for label, column in zip(labels, delays, strict=True):
                 if column:
@@ -231,11 +304,29 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--sensor", choices=tuple(_SENSORS), action="append", help="default: both, one after the other"
     )
+    parser.add_argument(
+        "--placement",
+        choices=("pinned", "unpinned", "both"),
+        default="both",
+        help="pin the driver to one CPU and this process (emulator, subscriber) to another, let the "
+        "scheduler place them, or both one after the other (default)",
+    )
     options = parser.parse_args(argv)
     if os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST" or not os.environ.get("ROS_DOMAIN_ID"):
         sys.exit("benchmark: source scripts/env.sh first (DDS must stay on loopback, in a domain of its own)")
-    for sensor in options.sensor or list(_SENSORS):
-        bench(sensor, options.duration, options.corrupt_duration, options.rate)
+    available = os.sched_getaffinity(0)
+    load = os.getloadavg()[0]
+    print(f"benchmark: CPUs {sorted(available)} of {os.cpu_count()}, 1-min load average {load:.2f}")
+    for driver_cpus, own_cpus in _placements(options.placement, available):
+        for sensor in options.sensor or list(_SENSORS):
+            bench(
+                sensor,
+                options.duration,
+                options.corrupt_duration,
+                options.rate,
+                driver_cpus=driver_cpus,
+                own_cpus=own_cpus,
+            )
 
 
 if __name__ == "__main__":

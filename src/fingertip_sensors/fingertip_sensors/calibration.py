@@ -75,8 +75,16 @@ class Calibration:
         self.adc_range = (int(adc_range[0]), int(adc_range[1]))
         self.temperature = temperature
         self._check()
+        channels = len(self.offset)
         self.layout = FrameLayout(len(self.offset), with_temperature=temperature is not None)
         self._pinv = np.linalg.pinv(np.array(self.matrix, dtype=float))
+        diagonal = len(self.matrix) == channels and all(
+            v == 0.0 for i, row in enumerate(self.matrix) for j, v in enumerate(row) if i != j
+        )
+        # A diagonal matrix (a ``scale`` file) is one multiplication per channel in ``to_si``.
+        self._scale: tuple[float, ...] | None = (
+            tuple(row[i] for i, row in enumerate(self.matrix)) if diagonal else None
+        )
 
     def _fail(self, key: str, problem: str) -> CalibrationError:
         return CalibrationError(f"calibration {self.source}: {key}: {problem}")
@@ -117,8 +125,11 @@ class Calibration:
         if len(counts) != len(self.offset):
             wanted = len(self.offset)
             raise ValueError(f"sample has {len(counts)} channels, calibration {self.source} wants {wanted}")
-        centred = tuple(map(sub, counts, self.offset))
-        values = [sum(map(mul, row, centred)) for row in self.matrix]
+        if self._scale is not None:
+            values = list(map(mul, map(sub, counts, self.offset), self._scale))
+        else:
+            centred = tuple(map(sub, counts, self.offset))
+            values = [sum(map(mul, row, centred)) for row in self.matrix]
         t = self.temperature
         if t is not None and temperature_counts is not None:
             delta = t.celsius(temperature_counts) - t.reference

@@ -124,6 +124,21 @@ class DleDecoder:
                     stats.discard(size - pos)
                     break
                 stats.discard(start - pos)
+                # The usual case: a whole good frame without stuffed bytes lies in the buffer; it is
+                # checked and unpacked in place (what the steps below would conclude, in one step).
+                end = start + 2 + limit  # where its DLE ETX must be
+                if (
+                    end + 3 <= size
+                    and data[start + 1] == STX
+                    and data[end] == DLE
+                    and data[end + 1] == ETX
+                    and data.find(_DLE_BYTE, start + 2, end) < 0
+                ):
+                    frame = self._whole(data, start + 2, data[end + 2])
+                    if frame is not None:
+                        frames.append(frame)
+                        pos = end + 3
+                        continue
                 state = _HUNT_DLE
                 pos = start + 1
                 continue
@@ -167,6 +182,20 @@ class DleDecoder:
                 state = _HUNT
         self._state = state
         return frames
+
+    def _whole(self, data: bytes, first: int, bcc: int) -> RawFrame | None:
+        """The frame whose unstuffed payload is ``data[first:first + LEN]``, when it is good;
+        None (nothing counted) otherwise, for the byte-wise path to judge."""
+        length = self._length
+        if data[first] != length or data[first + 1] != CMD_SAMPLE:
+            return None
+        if reduce(xor, data[first : first + length], ETX) != bcc:
+            return None
+        fields = self._struct.unpack_from(data, first)
+        self.stats.good_frame()
+        if self._layout.with_temperature:
+            return RawFrame(fields[2], fields[4:-1], fields[-1], fields[3])
+        return RawFrame(fields[2], fields[4:], None, fields[3])
 
     def _finish(self, bcc: int) -> RawFrame | None:
         body = self._body

@@ -22,6 +22,8 @@ _COUNT_MIN = -(1 << (_COUNT_BITS - 1))
 _COUNT_MAX = (1 << (_COUNT_BITS - 1)) - 1
 _TEMP_MIN = -(1 << 15)
 _TEMP_MAX = (1 << 15) - 1
+_COUNT_SIGN = 1 << (_COUNT_BITS - 1)
+_TEMP_SIGN = 1 << 15
 _START = 0x24  # '$'
 _END = 0x0A  # '\n'
 
@@ -43,11 +45,6 @@ def _line_pattern(layout: FrameLayout) -> re.Pattern[bytes]:
     if layout.with_temperature:
         pattern += rb",(" + hex_digits + rb"{4})"
     return re.compile(pattern + rb"\*(" + hex_digits + rb"{2})\r\n")
-
-
-def _signed(text: bytes, bits: int) -> int:
-    value = int(text, 16)
-    return value - (1 << bits) if value >= 1 << (bits - 1) else value
 
 
 class HexLineEncoder:
@@ -107,6 +104,13 @@ class HexLineDecoder:
                     stats.discard(size - pos)
                     break
                 stats.discard(start - pos)
+                # The usual case: a whole good line lies in the buffer; it is parsed in place (what
+                # collecting it byte run by byte run below would conclude, without the copies).
+                frame = self._whole(data, start)
+                if frame is not None:
+                    frames.append(frame)
+                    pos = start + self._length
+                    continue
                 line.clear()
                 line.append(_START)
                 self._in_line = True
@@ -137,6 +141,26 @@ class HexLineDecoder:
                 frames.append(frame)
         return frames
 
+    def _whole(self, data: bytes, start: int) -> RawFrame | None:
+        """The line starting at ``data[start]`` when it is complete and good; None (nothing
+        counted) otherwise, for the collecting path to judge."""
+        match = self._pattern.match(data, start)
+        if match is None:
+            return None
+        sequence, *values, check = match.groups()
+        if int(check, 16) != _checksum(data[start + 1 : start + self._length - 5]):
+            return None
+        self.stats.good_frame()
+        return self._frame(sequence, values)
+
+    def _frame(self, sequence: bytes, values: list[bytes]) -> RawFrame:
+        # Two's complement by flipping the sign bit and subtracting its weight (no branch, no call).
+        temperature = None
+        if self._layout.with_temperature:
+            temperature = (int(values.pop(), 16) ^ _TEMP_SIGN) - _TEMP_SIGN
+        counts = tuple([(int(v, 16) ^ _COUNT_SIGN) - _COUNT_SIGN for v in values])
+        return RawFrame(int(sequence, 16), counts, temperature)
+
     def _parse(self, line: bytes) -> RawFrame | None:
         stats = self.stats
         match = self._pattern.fullmatch(line) if len(line) == self._length else None
@@ -149,7 +173,5 @@ class HexLineDecoder:
             stats.checksum_errors += 1
             stats.discard(len(line), lost_framing=False)
             return None
-        temperature = _signed(values.pop(), 16) if self._layout.with_temperature else None
-        counts = tuple(_signed(v, _COUNT_BITS) for v in values)
         stats.good_frame()
-        return RawFrame(int(sequence, 16), counts, temperature)
+        return self._frame(sequence, values)

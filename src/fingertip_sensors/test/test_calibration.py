@@ -121,3 +121,13 @@ def test_shipped_files_describe_their_sensors() -> None:
     assert pd3.outputs == micro.outputs == ("force.x", "force.z", "torque.y")
     assert not pd3.layout.with_temperature
     assert micro.layout.with_temperature
+
+
+def test_a_diagonal_matrix_gives_what_the_same_scale_gives() -> None:
+    """A diagonal matrix takes the per-channel path of ``to_si``; it must agree with the general one."""
+    as_scale = calibration_from_dict(_doc())
+    as_matrix = calibration_from_dict(_doc(scale=None, matrix=[[0.5, 0.0], [0.0, 2.0]]))
+    crossed = calibration_from_dict(_doc(scale=None, matrix=[[0.5, 0.25], [0.0, 2.0]]))
+    for counts in ([10, -4], [12, 0], [-1000, 1000], [3, 7]):
+        assert as_scale.to_si(counts) == as_matrix.to_si(counts)
+    assert crossed.to_si([12, 0]) == (0.5 * 2 + 0.25 * 4, 8.0)

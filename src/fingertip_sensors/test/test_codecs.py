@@ -370,5 +370,32 @@ def test_hexline_classifies_each_kind_of_bad_line(change: object, kind: str) -> 
     stats = decoder.stats
     assert decoded == ([frame] if kind == "good" else [])
     assert (stats.malformed, stats.checksum_errors) == {
-        "good": (0, 0), "malformed": (1, 0), "checksum": (0, 1)
+        "good": (0, 0),
+        "malformed": (1, 0),
+        "checksum": (0, 1),
     }[kind]
+
+
+def _stats_tuple(decoder: object) -> tuple[int, int, int, int, int]:
+    s = decoder.stats  # type: ignore[attr-defined]
+    return (s.frames, s.checksum_errors, s.malformed, s.resyncs, s.bytes_discarded)
+
+
+@pytest.mark.parametrize("name", ["dle", "hexline"])
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_whole_frames_in_one_buffer_decode_as_byte_by_byte(name: str, layout: FrameLayout) -> None:
+    """Whole good frames in a read buffer are parsed in place (the fast path); a stuffed, cut or
+    damaged frame falls back to the byte-run path. Both must give the same frames and counts."""
+    frames = _frames(name, layout, 12, seed=3)
+    wire = _stream(name, layout, frames)
+    bad = bytearray(wire[4])
+    bad[-3] ^= 0x01  # a data byte (dle) or a check digit (hexline): a checksum error
+    data = b"junk" + wire[0] + wire[1] + wire[2][:5] + wire[3] + bytes(bad) + b"".join(wire[5:])
+    whole = make_decoder(name, layout)
+    byte_wise = make_decoder(name, layout)
+    got_whole = whole.feed(data)
+    got_bytes = [f for i in range(len(data)) for f in byte_wise.feed(data[i : i + 1])]
+    assert got_whole == got_bytes
+    assert _stats_tuple(whole) == _stats_tuple(byte_wise)
+    assert frames[0] in got_whole and frames[4] not in got_whole
+    assert whole.stats.frames >= 9  # every intact frame after the junk
