@@ -12,6 +12,7 @@ Exit status: 0 after a clean stop, 1 when the bag cannot be written, 2 for a bad
 from __future__ import annotations
 
 import importlib
+import math
 import signal
 import sys
 import threading
@@ -22,45 +23,52 @@ from typing import Any
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from .bag_io import BagError
-from .bag_node_params import ParamSpec, declare_all, non_negative, one_of, positive
 from .bag_types import interface_dirs, make_typestore, message_definition
 from .bag_writer import McapBagWriter
+from .node_parameters import ParameterSet, ParameterSpec
 
 _SPECS = [
-    ParamSpec("output", "", "directory of the new rosbag2 bag; must not exist yet [-]"),
-    ParamSpec("topics", [], "absolute names of the topics to record [-]; at least one"),
-    ParamSpec(
+    ParameterSpec("output", "", "directory of the new rosbag2 bag; must not exist yet [-]"),
+    ParameterSpec(
+        "topics",
+        [],
+        "absolute names of the topics to record [-]; at least one",
+        value_type=Parameter.Type.STRING_ARRAY,
+    ),
+    ParameterSpec(
         "flush_period",
         0.5,
         "close the MCAP chunk and flush to the OS this often [s], (0, 60]",
-        validate=positive("flush_period", "s", 60.0),
-        float_range=(0.001, 60.0),
+        low=0.001,
+        high=60.0,
     ),
-    ParamSpec(
+    ParameterSpec(
         "discovery_period",
         0.1,
         "look for publishers of missing topics this often [s], (0, 10]",
-        validate=positive("discovery_period", "s", 10.0),
-        float_range=(0.001, 10.0),
+        low=0.001,
+        high=10.0,
     ),
-    ParamSpec(
+    ParameterSpec(
         "compression",
         "zstd",
         "MCAP chunk compression: none, zstd or lz4 [-]",
-        validate=one_of("compression", ("none", "zstd", "lz4")),
+        choices=("none", "zstd", "lz4"),
     ),
-    ParamSpec(
+    ParameterSpec(
         "max_duration",
         0.0,
         "stop by itself after this long [s], >= 0; 0: until a signal",
-        validate=non_negative("max_duration", "s"),
+        low=0.0,
+        high=math.inf,
     ),
-    ParamSpec("depth", 1000, "subscription queue depth [messages], >= 1"),
+    ParameterSpec("depth", 1000, "subscription queue depth [messages], >= 1", low=1, high=math.inf),
 ]
 
 
@@ -69,13 +77,14 @@ class BagRecordNode(Node):
 
     def __init__(self) -> None:
         super().__init__("bag_record")
-        self.params, errors = declare_all(self, _SPECS)
+        # Collect every bad start-up value, so that the exit (status 2) reports all of them.
+        parameters = ParameterSet(self, _SPECS, collect_errors=True)
+        self.params, errors = parameters.values, parameters.errors
+        # Empty defaults that must be given, checked here: a check on the spec would refuse the default.
         if not self.params["topics"]:
             errors.append("parameter topics is empty; expected at least one absolute topic name")
         if not self.params["output"]:
             errors.append("parameter output is empty; expected the path of a new bag directory")
-        if not isinstance(self.params["depth"], int) or self.params["depth"] < 1:
-            errors.append(f"parameter depth is {self.params['depth']!r}; expected an integer >= 1")
         self.exit_code = 0
         self.stop_requested = threading.Event()
         self._lock = threading.Lock()

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import math
 import signal
 import sys
 import threading
@@ -25,6 +26,7 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -33,7 +35,6 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from .bag_io import Bag, BagError, open_bag
-from .bag_node_params import ParamSpec, declare_all, non_negative, one_of, positive
 from .bag_playback import (
     PlaybackClock,
     PlaybackWindow,
@@ -44,77 +45,89 @@ from .bag_playback import (
     select_topics,
 )
 from .bag_types import interface_dirs, make_typestore, register_bag_types, unknown_types
+from .node_parameters import ParameterSet, ParameterSpec
 
 _CLOCK_MODES = ("off", "per_message", "rate")
 # Used when a bag recorded no QoS: the suite's sensor-driver profile (CONVENTIONS.md).
 _DEFAULT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 _SPECS = [
-    ParamSpec("bag", "", "path of the rosbag2 directory or .mcap/.db3 file to play [-]"),
-    ParamSpec(
+    ParameterSpec("bag", "", "path of the rosbag2 directory or .mcap/.db3 file to play [-]"),
+    ParameterSpec(
         "rate",
         1.0,
         "playback speed factor relative to the recording [-], > 0; may change while playing",
         read_only=False,
-        validate=positive("rate", "", 1000.0),
-        float_range=(0.001, 1000.0),
+        low=0.001,
+        high=1000.0,
     ),
-    ParamSpec(
-        "start_offset",
-        0.0,
-        "start this long after the bag's first message [s], >= 0",
-        validate=non_negative("start_offset", "s"),
+    ParameterSpec(
+        "start_offset", 0.0, "start this long after the bag's first message [s], >= 0", low=0.0, high=math.inf
     ),
-    ParamSpec(
+    ParameterSpec(
         "duration",
         0.0,
         "play this much bag time per pass [s], >= 0; 0 plays to the end",
-        validate=non_negative("duration", "s"),
+        low=0.0,
+        high=math.inf,
     ),
-    ParamSpec("loop", False, "start again at start_offset after each pass, until stopped [-]"),
-    ParamSpec(
+    ParameterSpec("loop", False, "start again at start_offset after each pass, until stopped [-]"),
+    ParameterSpec(
         "max_passes",
         0,
         "with loop, stop after this many passes [-], >= 0; 0: until stopped",
-        validate=lambda v: (
-            None
-            if isinstance(v, int) and v >= 0
-            else f"parameter max_passes is {v!r}; expected an integer >= 0"
-        ),
+        low=0,
+        high=math.inf,
     ),
-    ParamSpec("start_paused", False, "wait paused until ~/resume or ~/toggle_paused is called [-]"),
-    ParamSpec("topics", [], "recorded topics to play (absolute names) [-]; empty with regex empty: all"),
-    ParamSpec("regex", "", "play recorded topics matching this Python regular expression [-]"),
-    ParamSpec("exclude_topics", [], "recorded topics not to play [-]"),
-    ParamSpec("exclude_regex", "", "do not play topics matching this Python regular expression [-]"),
-    ParamSpec("remap", [], "output names, as 'recorded_topic:=new_topic' rules [-]"),
-    ParamSpec(
+    ParameterSpec("start_paused", False, "wait paused until ~/resume or ~/toggle_paused is called [-]"),
+    ParameterSpec(
+        "topics",
+        [],
+        "recorded topics to play (absolute names) [-]; empty with regex empty: all",
+        value_type=Parameter.Type.STRING_ARRAY,
+    ),
+    ParameterSpec("regex", "", "play recorded topics matching this Python regular expression [-]"),
+    ParameterSpec(
+        "exclude_topics", [], "recorded topics not to play [-]", value_type=Parameter.Type.STRING_ARRAY
+    ),
+    ParameterSpec("exclude_regex", "", "do not play topics matching this Python regular expression [-]"),
+    ParameterSpec(
+        "remap",
+        [],
+        "output names, as 'recorded_topic:=new_topic' rules [-]",
+        value_type=Parameter.Type.STRING_ARRAY,
+    ),
+    ParameterSpec(
         "clock",
         "off",
         "publish /clock: off, per_message (each message's stamp) or rate [-]",
-        validate=one_of("clock", _CLOCK_MODES),
+        choices=_CLOCK_MODES,
     ),
-    ParamSpec(
+    ParameterSpec(
         "clock_rate",
         100.0,
         "/clock publishing frequency when clock is 'rate' [Hz], (0, 10000]",
-        validate=positive("clock_rate", "Hz", 10000.0),
-        float_range=(0.001, 10000.0),
+        low=0.001,
+        high=10000.0,
     ),
-    ParamSpec("delay", 0.0, "wait this long before playing [s], >= 0", validate=non_negative("delay", "s")),
-    ParamSpec(
+    ParameterSpec("delay", 0.0, "wait this long before playing [s], >= 0", low=0.0, high=math.inf),
+    ParameterSpec(
         "wait_for_subscribers",
         0.0,
         "wait up to this long for every output topic to have a subscriber before playing [s], >= 0",
-        validate=non_negative("wait_for_subscribers", "s"),
+        low=0.0,
+        high=math.inf,
     ),
-    ParamSpec(
+    ParameterSpec(
         "ack_timeout",
         5.0,
         "at the end wait up to this long for reliable subscribers to ack [s], >= 0",
-        validate=non_negative("ack_timeout", "s"),
+        low=0.0,
+        high=math.inf,
     ),
-    ParamSpec("report_path", "", "also write the end-of-play report to this JSON file [-]; empty: log only"),
+    ParameterSpec(
+        "report_path", "", "also write the end-of-play report to this JSON file [-]; empty: log only"
+    ),
 ]
 
 
@@ -123,7 +136,9 @@ class BagReplayNode(Node):
 
     def __init__(self) -> None:
         super().__init__("bag_replay")
-        self.params, errors = declare_all(self, _SPECS)
+        # Collect every bad start-up value, so that the exit (status 2) reports all of them.
+        parameters = ParameterSet(self, _SPECS, collect_errors=True)
+        self.params, errors = parameters.values, parameters.errors
         self.exit_code = 0
         self._stop = threading.Event()
         self._cond = threading.Condition()
