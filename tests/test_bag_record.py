@@ -126,4 +126,5 @@ def test_bad_parameters_are_refused(tmp_path: Path) -> None:
     ]
     proc = subprocess.run(args, capture_output=True, text=True, timeout=60, env=dict(os.environ), check=False)
     assert proc.returncode == 2
-    assert "parameter compression is 'rar'" in proc.stderr and "parameter topics is empty" in proc.stderr
+    assert "parameter compression='rar' refused: allowed is one of none, zstd, lz4" in proc.stderr
+    assert "parameter topics is empty" in proc.stderr

@@ -134,13 +134,12 @@ class ParameterSet:
             spec = self._specs.get(parameter.name)
             if spec is None:
                 continue
-            allowed = spec.allowed(parameter.value)
-            if allowed is None:
+            reason = spec.refusal(parameter.value)
+            if reason is None:
                 continue
             if self._collecting:
-                # A start-up report, in the wording of the nodes' other start-up errors.
-                self.errors.append(f"parameter {spec.name} is {parameter.value!r}; allowed is {allowed}")
-            return SetParametersResult(successful=False, reason=spec.refusal(parameter.value))
+                self.errors.append(reason)
+            return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     def _applied(self, parameters: list[Parameter[Any]]) -> None:
