@@ -14,9 +14,10 @@ from fingertip_model.benchmark import harness
 from fingertip_model.benchmark.measures import compare, default_grid, stick_slip_events
 from fingertip_model.benchmark.report import write_all
 from fingertip_model.benchmark.run import Config, health, run_benchmark
-from fingertip_model.benchmark.scenes import explicit_limit, paper_scene, stability_scenes
+from fingertip_model.benchmark.scenes import paper_scene, stability_scenes
 from fingertip_model.chain import Chain
 from fingertip_model.result import Result
+from fingertip_model.solvers.naive import stability_limit
 
 from fingertip_model import simulate
 
@@ -80,7 +81,7 @@ def test_missing_event_is_counted(reference: Result) -> None:
 
 def test_blow_up_is_seen_as_a_failure() -> None:
     scene = paper_scene().replace(duration=0.05)
-    limit = explicit_limit(Chain.from_scene(scene))
+    limit = stability_limit(Chain.from_scene(scene))
     result = simulate(scene, solver="naive", dt=2.0 * limit)
     h = health(result, scene)
     assert not (h["finished"] and h["bounded"] and not h["nan"])

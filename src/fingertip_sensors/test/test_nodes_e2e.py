@@ -169,7 +169,7 @@ def sensors(graph: Graph, tmp_path_factory: pytest.TempPathFactory) -> Iterator[
             sensor.process.terminate()
         for sensor in started.values():
             try:
-                sensor.process.wait(10)
+                sensor.process.wait(30)
             except subprocess.TimeoutExpired:
                 sensor.process.kill()
                 sensor.process.wait(5)
@@ -229,25 +229,40 @@ def test_diagnostics_report_rate_and_counters(graph: Graph, sensors: dict[str, S
         status = _latest_status(graph, sensor.node)
         for key in ("rate_hz", "lost_samples", "checksum_errors", "resyncs", "saturated_samples", "connects"):
             assert key in status
-        assert status["lost_samples"] == "0"
+        # A frame the pty refused (its buffer full while a busy host starved the driver) never
+        # reached the driver and shows as lost; nothing else may.
+        assert status["lost_samples"] == str(sensor.emulator.stats.undelivered)
     assert "temperature_c" in _latest_status(graph, "micro_sensor_driver")
+
+
+def _messages_stamped_after(sensor: Sensor, after_ns: int, count: int) -> list[WrenchStamped]:
+    """The first ``count`` messages whose header stamp is later than ``after_ns``."""
+
+    def later() -> list[WrenchStamped]:
+        return [m for m in list(sensor.messages)
+                if m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec > after_ns]
+
+    _wait_for(lambda: len(later()) >= count, f"{count} messages stamped after the service reply")
+    return later()[:count]
 
 
 def test_tare_and_reset_tare_services(graph: Graph, sensors: dict[str, Sensor]) -> None:
     sensor = sensors["pd3"]
     sensor.emulator.start()
     try:
+        quantum = sensor.calibration.quantum()[1]
         reply = graph.call(Trigger, "/pd3_driver/tare", Trigger.Request())
         assert reply.success, reply.message
         assert "50 samples" in reply.message
-        count = len(sensor.messages)
-        _wait_for(lambda: len(sensor.messages) > count + 20, "tared messages")
-        assert abs(sensor.messages[-1].wrench.force.z) <= 2 * sensor.calibration.quantum()[1]
+        # DDS orders nothing across topics: messages published before the tare took effect may
+        # still arrive after the reply. A sample stamped after the reply came in was read by the
+        # driver after the tare (stamps never run ahead of the driver's receive time).
+        for value in [m.wrench.force.z for m in _messages_stamped_after(sensor, time.time_ns(), 20)]:
+            assert abs(value) <= 2 * quantum
         reply = graph.call(Trigger, "/pd3_driver/reset_tare", Trigger.Request())
         assert reply.success
-        count = len(sensor.messages)
-        _wait_for(lambda: len(sensor.messages) > count + 20, "untared messages")
-        assert sensor.messages[-1].wrench.force.z == pytest.approx(1.5, abs=sensor.calibration.quantum()[1])
+        for value in [m.wrench.force.z for m in _messages_stamped_after(sensor, time.time_ns(), 20)]:
+            assert value == pytest.approx(1.5, abs=quantum)
     finally:
         sensor.emulator.stop()
         sensor.emulator = Emulator(
@@ -353,7 +368,7 @@ def test_emulator_executable_feeds_a_driver_over_udp(graph: Graph, ros_env: dict
         for process in processes:
             process.terminate()
         for process in processes:
-            process.wait(10)
+            process.wait(30)
 
 
 def test_emulator_unplugged_and_silent_are_reported_and_recovered(
@@ -408,4 +423,4 @@ def test_emulator_unplugged_and_silent_are_reported_and_recovered(
         for process in processes:
             process.terminate()
         for process in processes:
-            process.wait(10)
+            process.wait(30)

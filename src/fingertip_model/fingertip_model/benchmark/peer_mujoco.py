@@ -31,11 +31,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fingertip_model.benchmark.scenes import explicit_limit
 from fingertip_model.chain import Chain
 from fingertip_model.energy import energy_from_samples
 from fingertip_model.result import Result, first_slip_times, gross_slip_time
 from fingertip_model.scene import Scene
+from fingertip_model.solvers.naive import stability_limit
 
 __all__ = ["MujocoSettings", "mujoco_available", "mujoco_version", "solve_mujoco"]
 
@@ -199,6 +199,6 @@ def solve_mujoco(scene: Scene, settings: MujocoSettings | None = None, *,
                   position=pos, velocity=vel, friction=fric, stuck=stuck, first_slip_time=first,
                   gross_slip_time=gross_slip_time(first), energy=energy,
                   stats={"dt": settings.timestep, "steps": steps, "record_every": stride,
-                         "stability_limit": explicit_limit(chain),
+                         "stability_limit": stability_limit(chain),
                          "first_slip_resolution_steps": 1 if per_step_states else stride,
                          "mujoco": mujoco_version() or ""})

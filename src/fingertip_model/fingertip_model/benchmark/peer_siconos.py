@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from fingertip_model.benchmark.scenes import explicit_limit
 from fingertip_model.chain import Chain
 from fingertip_model.energy import energy_from_samples
 from fingertip_model.result import Result, gross_slip_time
 from fingertip_model.scene import Scene
+from fingertip_model.solvers.naive import stability_limit
 
 __all__ = ["SYSTEM_PYTHON", "siconos_status", "solve_siconos"]
 
@@ -99,6 +99,6 @@ def solve_siconos(scene: Scene, *, dt: float, theta: float = 0.5, timeout_s: flo
                     stuck=data["stuck"].astype(bool), first_slip_time=first,
                     gross_slip_time=gross_slip_time(first), energy=energy,
                     stats={"dt": dt, "theta": theta, "steps": int(data["steps"]),
-                           "stability_limit": explicit_limit(chain),
+                           "stability_limit": stability_limit(chain),
                            "record_every": int(data["stride"])})
     return result, float(data["cpu_s"])

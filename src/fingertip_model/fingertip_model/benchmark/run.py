@@ -33,7 +33,6 @@ from fingertip_model.benchmark.peers import prepare_peers
 from fingertip_model.benchmark.scenes import (
     BenchScene,
     cost_growth_scene,
-    explicit_limit,
     paper_scene,
     stability_scenes,
 )
@@ -41,6 +40,7 @@ from fingertip_model.benchmark.verify import check_reference
 from fingertip_model.chain import Chain
 from fingertip_model.result import Result
 from fingertip_model.scene import Scene
+from fingertip_model.solvers.naive import stability_limit
 from fingertip_model.stepper import OnlineStepper
 
 __all__ = ["Config", "health", "run_benchmark"]
@@ -343,7 +343,7 @@ def _cost_growth(cfg: Config) -> dict[str, Any]:
                 continue
             opts = dict(options)
             if opts.get("dt") == "half_limit":
-                opts["dt"] = 0.5 * explicit_limit(chain)
+                opts["dt"] = 0.5 * stability_limit(chain)
             row: dict[str, Any] = {"solver": solver, "N": big_n, "n": chain.n, "options": opts,
                                    "duration": duration}
             if solver in stopped:
@@ -450,8 +450,8 @@ def _stability(cfg: Config, peers: dict[str, Any]) -> dict[str, Any]:
         ("bdf", "bdf rtol=1e-4", {"rtol": 1e-4}), ("lsoda", "lsoda rtol=1e-4", {"rtol": 1e-4}),
         ("quasistatic", "quasistatic", {})]
     solvers = [x for x in solvers if x[0] in cfg.solvers]
-    cap = 8.0 if q else 20.0
-    ref_cap = 20.0 if q else 40.0
+    cap = 8.0 if q else 10.0
+    ref_cap = 20.0
     workers = 2
     rows: list[dict[str, Any]] = []
     for bench in scenes:
@@ -459,7 +459,12 @@ def _stability(cfg: Config, peers: dict[str, Any]) -> dict[str, Any]:
         scene = bench.scene
         n = Chain.from_scene(scene).n
         grid = default_grid(scene.duration, 601 if q else 2001)
-        reference, ref_note = _reference(scene, ref_cap)
+        if n <= 500:
+            reference, ref_note = _reference(scene, ref_cap)
+        else:
+            # The event solver's dense eigenproblems (2n x 2n) would need gigabytes here, and a
+            # C-level eig cannot be interrupted in this process: its cell runs isolated below.
+            reference, ref_note = None, f"event solver not run in-process at n = {n} (dense 2n x 2n modes)"
         if reference is None:
             fb, fallback = _fallback_reference(scene, ref_cap, 1e-5 if n < 500 else 1e-4)
             ref_note = f"{ref_note}; reference: {fallback}" if fb is not None else \

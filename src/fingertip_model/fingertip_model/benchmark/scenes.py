@@ -10,14 +10,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-from numpy.typing import NDArray
-from scipy.linalg import eigh_tridiagonal
-
 from fingertip_model.chain import Chain, contact_half_width
 from fingertip_model.scene import Scene, load_scene
 
-__all__ = ["BenchScene", "cost_growth_scene", "explicit_limit", "paper_scene", "stability_scenes"]
+__all__ = ["BenchScene", "cost_growth_scene", "paper_scene", "stability_scenes"]
 
 
 @dataclass(frozen=True)
@@ -27,31 +23,6 @@ class BenchScene:
     key: str
     scene: Scene
     stresses: str
-
-
-def explicit_limit(chain: Chain) -> float:
-    """2 / omega_max [s] with every end free: the stable step of an explicit scheme.
-
-    M^-1/2 K M^-1/2 is tridiagonal, so only its largest eigenvalue is computed, in O(n).
-    """
-    m = chain.mass
-    if chain.n == 0 or np.any(m <= 0.0):
-        return math.nan
-    d = (chain.bending_stiffness + chain.link_stiffness * _path_degree(chain.n)) / m
-    off = -chain.link_stiffness / np.sqrt(m[:-1] * m[1:])
-    if chain.n == 1:
-        lam = float(d[0])
-    else:
-        lam = float(eigh_tridiagonal(d, off, eigvals_only=True, select="i",
-                                     select_range=(chain.n - 1, chain.n - 1))[0])
-    return 2.0 / math.sqrt(lam) if lam > 0.0 else math.inf
-
-
-def _path_degree(n: int) -> NDArray[np.float64]:
-    """Diagonal of the path Laplacian: 1 at the ends, 2 inside, 0 for a single node."""
-    deg = np.full(n, 2.0)
-    deg[0] = deg[-1] = 1.0 if n > 1 else 0.0
-    return deg
 
 
 def paper_scene() -> Scene:

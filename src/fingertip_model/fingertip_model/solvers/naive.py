@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg import eigh
+from scipy.linalg import eigh_tridiagonal
 
 from fingertip_model.chain import Chain
 from fingertip_model.energy import energy_from_samples
@@ -57,10 +57,21 @@ def stability_limit(chain: Chain) -> float:
     Sticking ends only remove degrees of freedom, which cannot raise omega_max (interlacing),
     so this bound holds whatever the stick/slip partition; damping lowers it slightly.
     """
-    if np.any(chain.mass <= 0.0):
+    m = chain.mass
+    if np.any(m <= 0.0):
         return 0.0
-    w2 = eigh(chain.stiffness_matrix(), np.diag(chain.mass), eigvals_only=True)
-    return 2.0 / math.sqrt(float(np.max(w2)))
+    # M^-1/2 K M^-1/2 is tridiagonal: only its largest eigenvalue is needed, in O(n), where a
+    # dense generalised eigh would be O(n^3) and dominate long chains.
+    degree = np.full(chain.n, 2.0)
+    degree[0] = degree[-1] = 1.0 if chain.n > 1 else 0.0
+    diagonal = (chain.bending_stiffness + chain.link_stiffness * degree) / m
+    if chain.n == 1:
+        w2_max = float(diagonal[0])
+    else:
+        off = -chain.link_stiffness / np.sqrt(m[:-1] * m[1:])
+        w2_max = float(eigh_tridiagonal(diagonal, off, eigvals_only=True, select="i",
+                                        select_range=(chain.n - 1, chain.n - 1))[0])
+    return 2.0 / math.sqrt(w2_max) if w2_max > 0.0 else math.inf
 
 
 def _naive_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays positionally
