@@ -130,7 +130,9 @@ def test_bundled_bag_replays_byte_for_byte(bag: Path, tmp_path: Path) -> None:
     types = topic_types(bag)
     with open_bag(bag) as b:
         recorded = [(m.topic, m.data) for m in b.messages()]
-    received, _ = replay_into_probe(bag, tmp_path, types, len(recorded), "-p", "rate:=20.0")
+    # Rate 2, not the benchmark's 20: this asserts the bytes, and a CI host busy with other
+    # tests must not turn a slow probe into a loss (speed is measured by bag_benchmark).
+    received, _ = replay_into_probe(bag, tmp_path, types, len(recorded), "-p", "rate:=2.0")
     for topic in types:
         assert [d for t, _, d in received if t == topic] == [d for t, d in recorded if t == topic]
 

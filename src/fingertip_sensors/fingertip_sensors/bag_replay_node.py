@@ -49,7 +49,9 @@ from .node_parameters import ParameterSet, ParameterSpec
 
 _CLOCK_MODES = ("off", "per_message", "rate")
 # Used when a bag recorded no QoS: the suite's sensor-driver profile (CONVENTIONS.md).
-_DEFAULT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# Deep enough for a second of two 1 kHz streams: a reliable keep-last writer drops what a slow
+# reader has not acknowledged once its history is full.
+_DEFAULT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 _SPECS = [
     ParameterSpec("bag", "", "path of the rosbag2 directory or .mcap/.db3 file to play [-]"),
@@ -376,7 +378,7 @@ def _qos(offer: Qos | None) -> QoSProfile:
     # Enum values of rosbags and rmw agree; deadline, lifespan and liveliness are left at their
     # defaults as rosbag2 does, since they do not decide whether a message is delivered.
     # The graph does not carry history and depth, so a bag recorded from discovery data holds
-    # UNKNOWN/0 there (rosbag2 records the same); fall back to the suite's keep-last 100.
+    # UNKNOWN/0 there (rosbag2 records the same); fall back to the suite's keep-last 1000.
     history = HistoryPolicy(offer.history.value)
     depth = offer.depth
     if history not in (HistoryPolicy.KEEP_LAST, HistoryPolicy.KEEP_ALL) or (

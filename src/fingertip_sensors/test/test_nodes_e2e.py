@@ -132,7 +132,10 @@ def _start_sensor(graph: Graph, tmp: Path, name: str, exe: str, *, topic: str, c
     process = subprocess.Popen(
         [
             *(str(EXE / exe), "--ros-args", "-p", f"port:={link.link_path}", "-p", "diagnostics_period:=0.2"),
-            *("-p", "silence_timeout:=0.3", "-p", "reconnect_backoff_max:=0.2", "-p", "tare_samples:=50"),
+            # The emulator here is idle between tests: a short silence timeout would make the
+            # driver close and reopen the port in those pauses, and a reopen discards the bytes
+            # in flight. Silence is tested with the emulator executable below.
+            *("-p", "silence_timeout:=30.0", "-p", "reconnect_backoff_max:=0.2", "-p", "tare_samples:=50"),
         ],
         # A file, not a pipe nobody reads: a full pipe would stall the driver.
         stdout=(tmp / f"{name}.log").open("wb"),
@@ -291,11 +294,12 @@ def test_bad_parameters_are_refused_with_a_reason(graph: Graph, sensors: dict[st
     assert not result.successful and "codec" in result.reason
     result = _set(graph, "pd3_driver", "frame_id", ParameterValue(type=string, string_value="pd3_link"))
     assert result.successful
+    changed_ns = time.time_ns()
     sensor = sensors["pd3"]
-    count = len(sensor.messages)
-    sensor.send(20)
-    _wait_for(lambda: len(sensor.messages) >= count + 20, "messages")
-    assert sensor.messages[-1].header.frame_id == "pd3_link"
+    sensor.send(60)
+    # Messages of earlier tests may still be in flight; those the driver read after the change
+    # are the ones stamped after it (see _messages_stamped_after).
+    assert {m.header.frame_id for m in _messages_stamped_after(sensor, changed_ns, 20)} == {"pd3_link"}
     _set(graph, "pd3_driver", "frame_id", ParameterValue(type=string, string_value="load_cell"))
 
 
@@ -304,9 +308,10 @@ def test_unplug_and_replug_recovers(graph: Graph, sensors: dict[str, Sensor]) ->
     sensor.send(20)
     sensor.link.unplug()
     _wait_for(
-        lambda: _latest_status(graph, sensor.node).get("connection") == "disconnected", "the unplug report"
+        lambda: (report := _latest_status(graph, sensor.node)).get("connection") == "disconnected"
+        and report["level"] == "2",  # ERROR
+        "the unplug report at level ERROR",
     )
-    assert _latest_status(graph, sensor.node)["level"] == "2"  # ERROR
     sensor.link.plug()
     sensor.prime()
     start = len(sensor.messages)
