@@ -50,6 +50,7 @@ def main(argv: list[str] | None = None) -> int:
                  growth=not args.no_growth, log=log, solvers=solvers,
                  extra={"install": not args.no_install})
     report = run_benchmark(cfg)
+    report["elapsed_command_wall_s"] = time.perf_counter() - t0
     command = "python -m fingertip_model.benchmark " + " ".join(args_list)
     files = write_all(report, out, command.strip())
     log(f"wrote {', '.join(files)} to {out}")

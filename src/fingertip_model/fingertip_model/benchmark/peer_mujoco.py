@@ -126,9 +126,9 @@ def solve_mujoco(scene: Scene, settings: MujocoSettings | None = None, *,
 
     The full state is recorded every ``record_every`` steps, stepping in C in between
     (``mj_step(..., nstep)``): that is the run to time. With ``per_step_states`` the stick
-    state is also read after every single step (a Python loop, so not the run to time), which
-    gives first-slip times at step resolution; MuJoCo is deterministic, so both runs follow
-    the same trajectory.
+    state is also read after every single step (a Python loop, so not the run to time) until
+    every end has slipped once, which gives first-slip times at step resolution; MuJoCo is
+    deterministic, so both runs follow the same trajectory.
     """
     import mujoco
 
@@ -171,7 +171,8 @@ def solve_mujoco(scene: Scene, settings: MujocoSettings | None = None, *,
     last = 0
     for c in range(chunks):
         k = min(stride, steps - done)
-        if per_step_states:
+        # Once every end has slipped, the per-step reads can change nothing more: step in C.
+        if per_step_states and np.isnan(first).any():
             for _ in range(k):
                 mujoco.mj_step(model, data)
                 new = ~stick_state() & np.isnan(first)

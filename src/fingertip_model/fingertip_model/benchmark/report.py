@@ -66,13 +66,18 @@ def _ok_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return [r for r in rows if r.get("status") == "ok" and "cpu" in r]
 
 
+def _series(cell: dict[str, Any]) -> str:
+    """The line a work-precision row belongs to (the solver, or e.g. 'stepper theta=0.5')."""
+    return str(cell.get("series") or cell["solver"])
+
+
 def _cpu(cell: dict[str, Any]) -> float:
     return float(cell["cpu"]["median_s"])
 
 
 def _cost_at(rows: list[dict[str, Any]], solver: str, axis: str, level: float) -> tuple[float | None, str]:
     """CPU to reach error <= level: log-log interpolation between the two bracketing runs."""
-    pts = sorted((_cpu(r), _err(r, axis)) for r in _ok_rows(rows) if r["solver"] == solver
+    pts = sorted((_cpu(r), _err(r, axis)) for r in _ok_rows(rows) if _series(r) == solver
                  and math.isfinite(_err(r, axis)))
     if not pts:
         return None, "no finished run"
@@ -120,13 +125,23 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
         out.append({"target": "event-driven >= 100x faster than scipy", "measured": "not available: "
                     "no finished event or scipy run", "met": False})
     level = 1e-6
-    st_cost, st_note = _cost_at(wp, "stepper", "trajectory", level)
+    # Every stepper setting benchmarked (theta = 1, the default, and theta = 1/2): the best one
+    # that reaches the level is the stepper's figure, and the report says which.
+    st_series = sorted({_series(r) for r in _ok_rows(wp) if r["solver"] == "stepper"})
+    st_costs = {k: _cost_at(wp, k, "trajectory", level) for k in st_series}
+    reached = {k: v for k, v in st_costs.items() if v[0] is not None}
+    others = "; ".join(f"{k}: {v[1] if v[0] is None else f'{v[0]:.3g} s ({v[1]})'}"
+                       for k, v in st_costs.items())
+    st_key = min(reached, key=lambda k: reached[k][0] or math.inf) if reached else \
+        (st_series[0] if st_series else "stepper")
+    st_cost, st_note = st_costs.get(st_key, (None, "no finished run"))
     mj_cost, mj_note = _cost_at(wp, "mujoco", "trajectory", level)
     if st_cost is not None and mj_cost is not None:
         ratio = mj_cost / st_cost
         out.append({"target": "online stepper >= 10x faster than MuJoCo at trajectory error 1e-6",
-                    "measured": f"stepper {st_cost:.3g} s ({st_note}), MuJoCo {mj_cost:.3g} s ({mj_note}): "
-                                f"{ratio:.3g}x", "met": ratio >= 10.0})
+                    "measured": f"best stepper setting {st_key}: {st_cost:.3g} s ({st_note}), MuJoCo "
+                                f"{mj_cost:.3g} s ({mj_note}): {ratio:.3g}x (every stepper line: {others})",
+                    "met": ratio >= 10.0})
     else:
         # Compare at the best error both reached instead, and say so.
         mj_rows = [r for r in _ok_rows(wp) if r["solver"] == "mujoco"]
@@ -134,13 +149,13 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
         if mj_rows:
             best = min(mj_rows, key=lambda r: _err(r, "trajectory"))
             lvl = _err(best, "trajectory")
-            c2, n2 = _cost_at(wp, "stepper", "trajectory", lvl)
+            c2, n2 = _cost_at(wp, st_key, "trajectory", lvl)
             if c2 is not None:
                 detail = (f"; at MuJoCo's best trajectory error {lvl:.3g} ({best['label']}, "
                           f"{_cpu(best):.3g} s) "
-                          f"the stepper needs {c2:.3g} s ({n2}): {_cpu(best) / c2:.3g}x")
+                          f"{st_key} needs {c2:.3g} s ({n2}): {_cpu(best) / c2:.3g}x")
         out.append({"target": "online stepper >= 10x faster than MuJoCo at trajectory error 1e-6",
-                    "measured": f"stepper: {st_note if st_cost is None else f'{st_cost:.3g} s'}; MuJoCo: "
+                    "measured": f"stepper ({others}); MuJoCo: "
                                 f"{mj_note if mj_cost is None else f'{mj_cost:.3g} s'}{detail}",
                     "met": False})
     ex = report.get("explicit", {})
@@ -244,12 +259,12 @@ def _plots(report: dict[str, Any], out: Path) -> list[str]:
 
     files: list[str] = []
     wp = _ok_rows(report.get("work_precision", []))
-    solvers = sorted({r["solver"] for r in wp})
+    solvers = sorted({_series(r) for r in wp})
     check = report.get("reference", {}).get("check", {})
 
     def draw(ax: Any, axis: str, label: str) -> None:
         for solver in solvers:
-            pts = sorted((_cpu(r), _err(r, axis)) for r in wp if r["solver"] == solver)
+            pts = sorted((_cpu(r), _err(r, axis)) for r in wp if _series(r) == solver)
             if solver == "event":
                 # The reference's error against itself is 0 by definition; what is plotted is the
                 # independent check's bound where one exists for this axis.
@@ -338,8 +353,22 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                  f"{v.get('numba')}, "
                  f"matplotlib {v.get('matplotlib')}, mujoco {v.get('mujoco')}; Siconos: "
                  f"{report.get('peers', {}).get('siconos', {}).get('version', 'not available')}.")
-    parts.append(f"- Run {report['date_utc'] if 'date_utc' in report else m['date_utc']}, "
-                 f"{report['elapsed_wall_s']:.0f} s wall in all.")
+    total = report.get("elapsed_command_wall_s", report["elapsed_wall_s"])
+    parts.append(f"- Run {report['date_utc'] if 'date_utc' in report else m['date_utc']}. **Total run time "
+                 f"{total:.0f} s wall ({total / 60:.1f} min)** from the start of the command to the "
+                 "end of the measurements (writing these files not included; the issue's budget: "
+                 "under 10 minutes on this machine).")
+    b = report.get("budget")
+    if b:
+        parts.append(f"- Budget of the run: every measured cell runs in a forked child killed after "
+                     f"{b['cell_cap_s']:g} s wall (work-precision, cost growth, stability matrix; such a "
+                     f"cell reads \"timed out after {b['cell_cap_s']:g} s\", and a solver's tighter "
+                     "settings or larger N after it are not run); MuJoCo's work-precision timing runs "
+                     "are capped at "
+                     f"{b['mujoco_timing_cap_s']:g} s (dt = 5e-6 needs about 9 s CPU) and its untimed "
+                     f"per-step accuracy runs at {b['mujoco_accuracy_cap_s']:g} s, two at a time. Repeats "
+                     f"of one work-precision point stop after {b['wp_budget_s']:g} s CPU in all "
+                     f"(MuJoCo {b['mujoco_budget_s']:g} s): a run slower than that is timed once.")
     parts.append("- Timing: process CPU time (`time.process_time`), median of up to 5 runs after "
                  "one excluded "
                  "warm-up run (fewer when a run is slow: the runs are listed in results.json). The machine "
@@ -476,7 +505,11 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
     if stab:
         parts.append("## Stability matrix\n")
         parts.append(f"Each solver at its default setting, CPU capped at {stab['cap_s']:g} s wall per cell "
-                     "(one run, no repeat). Cell: ok (finished, no NaN, max |X| within 10x (drag "
+                     f"(one run, no repeat; {stab.get('workers', 1)} cells at a time, peers included). A "
+                     "solver that already failed a smaller chain in this run's cost-growth study is not "
+                     "run on a larger scene (its cell says where it failed); where the event solver timed "
+                     "out as the row's reference, that run is its cell. Cell: ok (finished, no NaN, max |X| "
+                     "within 10x (drag "
                      "travel + l0)), "
                      "CPU s, energy residual E, order of first slip equal (=) or not (≠) to the reference "
                      "(ends slipping within 0.1 % of the run of each other count as ties); FAIL "
@@ -506,8 +539,8 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                      "post-solver on). Without them (the row 'default friction') stiction does not "
                      "hold. Timed "
                      "runs step in C (`mj_step(nstep)`); the accuracy run reads the stick state after every "
-                     "step (`efc_state`, QUADRATIC = inside the friction bound) on the same deterministic "
-                     "trajectory.")
+                     "step (`efc_state`, QUADRATIC = inside the friction bound) until every end has slipped "
+                     "once, on the same deterministic trajectory.")
     else:
         parts.append(f"- MuJoCo: not available: {mj.get('message', 'not tried')}")
     sc = peers.get("siconos", {})

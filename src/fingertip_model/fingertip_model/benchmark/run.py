@@ -138,15 +138,29 @@ def _reference(scene: Scene, cap_s: float) -> tuple[Result | None, str]:
         return None, f"event solver: {type(exc).__name__}: {exc}"
 
 
-def _fallback_reference(scene: Scene, cap_s: float, dt: float) -> tuple[Result | None, str]:
-    try:
-        with _alarm(cap_s):
-            return simulate(scene, solver="stepper", dt=dt), f"stepper dt={dt:g} s"
-    except _TimeoutError as exc:
-        return None, f"stepper dt={dt:g}: {exc}"
-    except Exception as exc:
-        return None, f"stepper: {type(exc).__name__}: {exc}"
+def _fallback_reference(scene: Scene, cap_s: float, dt: float, record_every: int = 1
+                        ) -> tuple[Result | None, str]:
+    """A fine stepper run as the reference, in a forked child killed after ``cap_s`` (a compiled
+    loop cannot be interrupted in this process)."""
+    what = f"stepper dt={dt:g} s" + (f", recorded every {record_every} steps" if record_every > 1 else "")
+    outcome = harness.isolated(lambda: simulate(scene, solver="stepper", dt=dt, record_every=record_every),
+                               cap_s)
+    if outcome.status == "ok":
+        return outcome.value, what
+    msg = outcome.message.strip().splitlines()[0] if outcome.message else outcome.status
+    return None, f"stepper dt={dt:g}: {msg}"
 
+
+# The run's budget (issue: regenerate in under 10 minutes on this 2-core machine). Every
+# measured cell is killed after CELL_CAP_S wall seconds and then reads "timed out after 10 s".
+CELL_CAP_S = 10.0
+# CPU seconds of repeats per work-precision point: a run slower than this is timed once.
+WP_BUDGET_S = 1.5
+# MuJoCo's timed runs at dt = 5e-6 need about 9 s CPU on the paper scene, so its timing cells
+# have their own cap; the accuracy runs (a Python loop over steps) run two at a time.
+MUJOCO_BUDGET_S = 1.0
+MUJOCO_TIMING_CAP_S = 30.0
+MUJOCO_ACCURACY_CAP_S = 150.0
 
 _MAX_RECORD = 300_000
 _GRID_STEP = 1e-3
@@ -171,17 +185,22 @@ def _work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarr
     plan: list[tuple[str, dict[str, Any]]] = [("event", {})]
     # Steps that divide the 1 ms comparison grid, so that grid points are recorded steps.
     steps = [1e-3, 1e-4] if q else [1e-3, 2e-4, 1e-4, 2e-5, 1e-5, 2e-6, 1e-6]
-    plan += [("stepper", {"dt": dt, "record_every": _record_every(scene.duration, dt)}) for dt in steps]
+    # theta = 1 (the default, L-stable) and theta = 1/2 (trapezoidal, keeps the undamped
+    # vibrations the reference keeps): both lines, same steps.
+    for theta in (1.0, 0.5):
+        plan += [("stepper", {"dt": dt, "theta": theta, "record_every": _record_every(scene.duration, dt)})
+                 for dt in steps]
     naive = [1e-4] if q else [2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6]
     plan += [("naive", {"dt": dt, "record_every": _record_every(scene.duration, dt)}) for dt in naive]
     # rtol = 1e-8 needs 30 to 70 s CPU per run here (measured while writing this): over the
-    # 10-minute budget of the whole benchmark, so the sweep stops at 1e-7.
+    # 10-minute budget of the whole benchmark, so the sweep stops at 1e-7 (and the per-cell cap
+    # below stops whatever cannot finish in it).
     tols = [1e-4] if q else [1e-3, 1e-4, 1e-5, 1e-6, 1e-7]
     for method in ("radau", "bdf", "lsoda"):
         plan += [(method, {"rtol": rt}) for rt in tols]
     plan.append(("quasistatic", {}))
-    cap = 20.0 if q else 45.0
-    budget = 1.0 if q else 4.0
+    cap = CELL_CAP_S
+    budget = 1.0 if q else WP_BUDGET_S
     repeats = 2 if q else 5
     rows: list[dict[str, Any]] = []
     given_up: dict[str, str] = {}
@@ -189,17 +208,18 @@ def _work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarr
         if solver not in cfg.solvers:
             continue
         label = solver + "".join(f" {k}={v:g}" for k, v in options.items() if k != "record_every")
-        if solver in given_up:
-            rows.append({"solver": solver, "options": options, "label": label, "status": "skipped",
-                         "message": given_up[solver]})
+        series = f"{solver} theta={options['theta']:g}" if "theta" in options else solver
+        if series in given_up:
+            rows.append({"solver": solver, "series": series, "options": options, "label": label,
+                         "status": "skipped", "message": given_up[series]})
             continue
         cfg.log(f"  work-precision: {label}")
         cell = _cell(label, lambda s=solver, o=options: _measure_model_solver(  # type: ignore[misc]
             scene, s, o, reference, grid, budget_s=budget, repeats=repeats), cap)
-        cell.update({"solver": solver, "options": options})
+        cell.update({"solver": solver, "series": series, "options": options})
         rows.append(cell)
         if cell["status"] == "timeout":
-            given_up[solver] = f"not run: a looser setting already {cell['message']}"
+            given_up[series] = f"not run: a looser setting already {cell['message']}"
     rows += _peer_work_precision(cfg, scene, reference, grid, peers)
     return rows
 
@@ -212,40 +232,51 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
     q = cfg.quick
     if peers.get("mujoco", {}).get("available"):
         steps = [1e-4] if q else [1e-4, 5e-5, 2e-5, 1e-5, 5e-6]
-        for dt in steps:
-            settings = MujocoSettings(timestep=dt)
-            label = f"mujoco dt={dt:g}"
-            cfg.log(f"  work-precision: {label}")
-
-            def body(st: MujocoSettings = settings) -> dict[str, Any]:
-                timing, _ = harness.time_cpu(lambda: solve_mujoco(scene, st), repeats=3,
-                                             budget_s=1.0 if q else 4.0)
-                accurate = solve_mujoco(scene, st, per_step_states=True)
-                return {"cpu": timing.to_json(), "health": health(accurate, scene),
-                        "errors": compare(accurate, reference, grid).to_json(),
-                        "stats": _small_stats(accurate.stats), "settings": st.to_json(),
-                        "gross_slip_time": None if math.isnan(accurate.gross_slip_time)
-                        else accurate.gross_slip_time}
-
-            cell = _cell(label, body, 30.0 if q else 120.0)
-            cell.update({"solver": "mujoco", "options": {"dt": dt}})
-            rows.append(cell)
-        # The default friction settings, to show what they do to stiction.
+        mj_plan: list[tuple[str, str, float, MujocoSettings]] = [
+            (f"mujoco dt={dt:g}", "mujoco", dt, MujocoSettings(timestep=dt)) for dt in steps]
         if not q:
-            loose = MujocoSettings(timestep=1e-4, noslip_iterations=0, solreffriction=(0.02, 1.0),
-                                   solimpfriction=(0.9, 0.95, 0.001, 0.5, 2.0))
-            label = "mujoco dt=0.0001 default friction (no noslip, solref 0.02)"
-            cfg.log(f"  work-precision: {label}")
+            # The default friction settings, to show what they do to stiction.
+            mj_plan.append(("mujoco dt=0.0001 default friction (no noslip, solref 0.02)",
+                         "mujoco-default-friction", 1e-4,
+                         MujocoSettings(timestep=1e-4, noslip_iterations=0, solreffriction=(0.02, 1.0),
+                                        solimpfriction=(0.9, 0.95, 0.001, 0.5, 2.0))))
+        # Timed runs one at a time (nothing else running); the untimed accuracy runs (a Python
+        # loop over steps reading the stick state) two at a time afterwards.
+        timed: dict[str, dict[str, Any]] = {}
+        for label, _solver, _dt, st in mj_plan:
+            cfg.log(f"  work-precision: {label} (timing)")
 
-            def loose_body() -> dict[str, Any]:
-                timing, _ = harness.time_cpu(lambda: solve_mujoco(scene, loose), repeats=3, budget_s=4.0)
-                accurate = solve_mujoco(scene, loose, per_step_states=True)
-                return {"cpu": timing.to_json(), "health": health(accurate, scene),
-                        "errors": compare(accurate, reference, grid).to_json(),
-                        "settings": loose.to_json()}
+            def timing_body(s: MujocoSettings = st) -> dict[str, Any]:
+                timing, _ = harness.time_cpu(lambda: solve_mujoco(scene, s), repeats=3,
+                                             budget_s=1.0 if q else MUJOCO_BUDGET_S)
+                return {"cpu": timing.to_json()}
 
-            cell = _cell(label, loose_body, 120.0)
-            cell.update({"solver": "mujoco-default-friction", "options": {"dt": 1e-4}})
+            timed[label] = _cell(label, timing_body, MUJOCO_TIMING_CAP_S)
+        cfg.log("  work-precision: mujoco accuracy runs")
+
+        def accuracy_body(s: MujocoSettings) -> dict[str, Any]:
+            accurate = solve_mujoco(scene, s, per_step_states=True)
+            return {"health": health(accurate, scene), "errors": compare(accurate, reference, grid).to_json(),
+                    "stats": _small_stats(accurate.stats), "settings": s.to_json(),
+                    "gross_slip_time": None if math.isnan(accurate.gross_slip_time)
+                    else accurate.gross_slip_time}
+
+        # Longest (smallest dt) first, so that the two workers finish close together.
+        accuracy = harness.isolated_many(
+            [(label, lambda s=st: accuracy_body(s))  # type: ignore[misc]
+             for label, _solver, _dt, st in sorted(mj_plan, key=lambda x: x[2])
+             if timed[label]["status"] == "ok"], MUJOCO_ACCURACY_CAP_S, 2)
+        for label, solver, dt, _st in mj_plan:
+            cell = dict(timed[label])
+            o = accuracy.get(label)
+            if cell["status"] == "ok" and o is not None:
+                if o.status == "ok":
+                    cell.update(o.value)
+                else:
+                    cell = {"label": label, "status": o.status, "wall_s": o.wall_s,
+                            "message": "accuracy run: " + (o.message.strip().splitlines()[0]
+                                                            if o.message else o.status)}
+            cell.update({"solver": solver, "options": {"dt": dt}})
             rows.append(cell)
     if peers.get("siconos", {}).get("available"):
         plan = [(1e-3, 1.0)] if q else [(1e-3, 1.0), (1e-3, 0.5), (2e-4, 1.0)]
@@ -332,7 +363,7 @@ def _cost_growth(cfg: Config) -> dict[str, Any]:
         ("stepper", {"dt": 1e-3}), ("event", {}), ("quasistatic", {}),
         ("naive", {"dt": "half_limit"}), ("radau", {"rtol": 1e-6}), ("bdf", {"rtol": 1e-6}),
         ("lsoda", {"rtol": 1e-6})]
-    cap = 20.0 if q else 45.0
+    cap = CELL_CAP_S
     rows: list[dict[str, Any]] = []
     stopped: dict[str, str] = {}
     for big_n in ns:
@@ -435,7 +466,7 @@ def _explicit_comparison(cfg: Config) -> dict[str, Any]:
     return out
 
 
-def _stability(cfg: Config, peers: dict[str, Any]) -> dict[str, Any]:
+def _stability(cfg: Config, peers: dict[str, Any], growth: dict[str, Any] | None = None) -> dict[str, Any]:
     q = cfg.quick
     scenes = stability_scenes(include_large=not q)
     if q:
@@ -450,8 +481,8 @@ def _stability(cfg: Config, peers: dict[str, Any]) -> dict[str, Any]:
         ("bdf", "bdf rtol=1e-4", {"rtol": 1e-4}), ("lsoda", "lsoda rtol=1e-4", {"rtol": 1e-4}),
         ("quasistatic", "quasistatic", {})]
     solvers = [x for x in solvers if x[0] in cfg.solvers]
-    cap = 8.0 if q else 10.0
-    ref_cap = 20.0
+    cap = 8.0 if q else CELL_CAP_S
+    ref_cap = cap
     workers = 2
     rows: list[dict[str, Any]] = []
     for bench in scenes:
@@ -459,41 +490,87 @@ def _stability(cfg: Config, peers: dict[str, Any]) -> dict[str, Any]:
         scene = bench.scene
         n = Chain.from_scene(scene).n
         grid = default_grid(scene.duration, 601 if q else 2001)
+        event_timed_out: str | None = None
         if n <= 500:
             reference, ref_note = _reference(scene, ref_cap)
+            if reference is None and "timed out" in ref_note:
+                event_timed_out = ref_note.removeprefix("event solver: ")
         else:
             # The event solver's dense eigenproblems (2n x 2n) would need gigabytes here, and a
             # C-level eig cannot be interrupted in this process: its cell runs isolated below.
             reference, ref_note = None, f"event solver not run in-process at n = {n} (dense 2n x 2n modes)"
         if reference is None:
-            fb, fallback = _fallback_reference(scene, ref_cap, 1e-5 if n < 500 else 1e-4)
+            # Large chains: recorded every 1 ms, so that the record (and its copy out of the
+            # child) stays small.
+            fb, fallback = _fallback_reference(scene, ref_cap, 1e-5 if n < 500 else 1e-4,
+                                               1 if n < 500 else 10)
             ref_note = f"{ref_note}; reference: {fallback}" if fb is not None else \
                 f"{ref_note}; no reference ({fallback})"
             reference = fb
-        tasks: list[tuple[str, Callable[[], dict[str, Any]]]] = [
-            (solver, lambda s=solver, o=options, sc=scene, r=reference, g=grid: (  # type: ignore[misc]
-                _measure_model_solver(sc, s, o, r, g, budget_s=0.2, repeats=1)))
-            for solver, _label, options in solvers]
-        outcomes = harness.isolated_many(tasks, cap, workers)
         cells: dict[str, Any] = {}
-        for solver, label, _options in solvers:
-            o = outcomes[solver]
-            cell: dict[str, Any] = {"label": label, "status": o.status, "wall_s": o.wall_s}
+        tasks: list[tuple[str, Callable[[], dict[str, Any]]]] = []
+        for solver, label, options in solvers:
+            skip = _growth_skip(growth, solver, n) if solver != "stepper" else None
+            if solver == "event" and event_timed_out is not None:
+                # The same call under the same cap, just made for the reference: not repeated.
+                cells[solver] = {"label": label, "status": "timeout",
+                                 "message": f"{event_timed_out} (the reference run, same call and cap)"}
+            elif skip is not None:
+                cells[solver] = {"label": label, "status": "skipped", "message": skip}
+            else:
+                tasks.append((solver, lambda s=solver, o=options, sc=scene, r=reference, g=grid: (  # type: ignore[misc]
+                    _measure_model_solver(sc, s, o, r, g, budget_s=0.2, repeats=1))))
+        peer_labels: dict[str, str] = {}
+        if cfg.peers:
+            peer_tasks, peer_cells, peer_labels = _stability_peers(bench, reference, grid, peers, cap=cap)
+            tasks += peer_tasks
+            cells.update(peer_cells)
+        # Peers run in the same pool as the model solvers (two at a time); each cell has its cap.
+        outcomes = harness.isolated_many(tasks, cap, workers)
+        labels = {solver: label for solver, label, _options in solvers} | peer_labels
+        for key, _fn in tasks:
+            o = outcomes[key]
+            cell: dict[str, Any] = {"label": labels[key], "status": o.status, "wall_s": o.wall_s}
             if o.status == "ok":
                 cell.update(o.value)
             else:
                 cell["message"] = o.message.strip().splitlines()[0] if o.message else o.status
-            cells[solver] = cell
-        if cfg.peers:
-            cells.update(_stability_peers(bench, reference, grid, peers, cap=cap))
+                if cell["message"].startswith("TimeoutError: "):
+                    cell["status"] = "timeout"
+                    cell["message"] = cell["message"].removeprefix("TimeoutError: ")
+            cells[key] = cell
+        order = [solver for solver, _label, _options in solvers] + ["mujoco", "siconos"]
+        cells = {k: cells[k] for k in order if k in cells}
         rows.append({"key": bench.key, "stresses": bench.stresses, "n": n, "reference": ref_note,
                      "cells": cells})
     return {"rows": rows, "cap_s": cap, "workers": workers}
 
 
+def _growth_skip(growth: dict[str, Any] | None, solver: str, n: int) -> str | None:
+    """Why a solver is not run on an n-cantilever scene: it already failed a smaller chain in
+    the cost-growth study of this run (a 0.2 s drag, shorter than any stability scene)."""
+    if not growth:
+        return None
+    failed = sorted((r["n"], r) for r in growth.get("rows", [])
+                    if r["solver"] == solver and r.get("status") != "ok")
+    for n_g, r in failed:
+        if n_g <= n:
+            why = str(r.get("message", r.get("status")))
+            if why.startswith("not run: "):
+                return f"{why} (cost growth)"
+            return f"not run: {why} at N={r['N']} (n={n_g}) in the cost growth, a 0.2 s drag"
+    return None
+
+
+_Tasks = list[tuple[str, Callable[[], dict[str, Any]]]]
+
+
 def _stability_peers(bench: BenchScene, reference: Result | None, grid: np.ndarray,
-                     peers: dict[str, Any], *, cap: float) -> dict[str, Any]:
+                     peers: dict[str, Any], *, cap: float) -> tuple[_Tasks, dict[str, Any], dict[str, str]]:
+    """The peers' cells of one row: tasks for the pool, cells decided without running, labels."""
+    tasks: list[tuple[str, Callable[[], dict[str, Any]]]] = []
     out: dict[str, Any] = {}
+    labels: dict[str, str] = {}
     scene = bench.scene
     if peers.get("mujoco", {}).get("available"):
         st = MujocoSettings(timestep=1e-4)
@@ -507,34 +584,41 @@ def _stability_peers(bench: BenchScene, reference: Result | None, grid: np.ndarr
                 cell["errors"] = compare(result, reference, grid).to_json()
             return cell
 
-        out["mujoco"] = _cell("mujoco dt=1e-4", body, cap)
+        tasks.append(("mujoco", body))
+        labels["mujoco"] = "mujoco dt=1e-4"
     if peers.get("siconos", {}).get("available"):
+        labels["siconos"] = "siconos dt=1e-3 theta=1"
         if Chain.from_scene(scene).n > 200:
             out["siconos"] = {"status": "skipped", "message": "not run: n > 200 (Python loop over "
                               "steps and a dense relay problem; over the cell cap)"}
         else:
-            try:
-                result, cpu = solve_siconos(scene, dt=1e-3 * min(1.0, scene.duration / 3.0), theta=1.0,
-                                            timeout_s=cap)
-                cell: dict[str, Any] = {"status": "ok", "cpu": {"median_s": cpu, "runs_s": [cpu]},
+            def siconos_body() -> dict[str, Any]:
+                # Its own subprocess has the cap too, so that no worker outlives a killed cell.
+                try:
+                    result, cpu = solve_siconos(scene, dt=1e-3 * min(1.0, scene.duration / 3.0),
+                                                theta=1.0, timeout_s=cap - 0.5)
+                except subprocess.TimeoutExpired:
+                    raise TimeoutError(f"timed out after {cap:g} s") from None
+                cell: dict[str, Any] = {"cpu": {"median_s": cpu, "runs_s": [cpu]},
                                         "health": health(result, scene),
                                         "energy_residual": result.energy.relative_residual}
                 if reference is not None:
                     cell["errors"] = compare(result, reference, grid).to_json()
-                out["siconos"] = cell
-            except Exception as exc:
-                msg = f"timed out after {cap:g} s" if "Timeout" in type(exc).__name__ else \
-                    f"{type(exc).__name__}: {exc}"
-                out["siconos"] = {"status": "timeout" if "Timeout" in type(exc).__name__ else "error",
-                                  "message": msg}
-    return out
+                return cell
+
+            tasks.append(("siconos", siconos_body))
+    return tasks, out, labels
 
 
 def run_benchmark(cfg: Config) -> dict[str, Any]:
     """Run every section and return the JSON-ready report."""
     t_start = time.perf_counter()
     cpu_start = time.process_time()
-    report: dict[str, Any] = {"machine": harness.machine(), "quick": cfg.quick}
+    report: dict[str, Any] = {"machine": harness.machine(), "quick": cfg.quick,
+                              "budget": {"cell_cap_s": CELL_CAP_S, "wp_budget_s": WP_BUDGET_S,
+                                         "mujoco_budget_s": MUJOCO_BUDGET_S,
+                                         "mujoco_timing_cap_s": MUJOCO_TIMING_CAP_S,
+                                         "mujoco_accuracy_cap_s": MUJOCO_ACCURACY_CAP_S}}
     cfg.log("peers ...")
     peers = prepare_peers(install=cfg.extra.get("install", True), log=cfg.log) if cfg.peers else {}
     report["peers"] = peers
@@ -570,7 +654,7 @@ def run_benchmark(cfg: Config) -> dict[str, Any]:
         report["cost_growth"] = _cost_growth(cfg)
     if cfg.stability:
         cfg.log("stability matrix ...")
-        report["stability"] = _stability(cfg, peers)
+        report["stability"] = _stability(cfg, peers, report.get("cost_growth"))
     report["elapsed_wall_s"] = time.perf_counter() - t_start
     report["elapsed_cpu_parent_s"] = time.process_time() - cpu_start
     return report
