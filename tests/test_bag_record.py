@@ -44,8 +44,14 @@ def play(bag: Path, tmp: Path, wait: float = 30.0) -> dict[str, object]:
         f"bag:={bag}",
         "-p",
         f"wait_for_subscribers:={wait}",
+        # A recorder of an earlier test can linger in DDS discovery and satisfy the wait above
+        # before this test's recorder, which subscribes only once it sees the replay's
+        # publishers, has matched: give it time to. Rate 1 keeps the stream within what the
+        # Python recorder takes on a busy host (see doc/bags.md).
         "-p",
-        "rate:=4.0",
+        f"delay:={2.0 if wait > 0 else 0.0}",
+        "-p",
+        "rate:=1.0",
         "-p",
         f"report_path:={report}",
     ]

@@ -43,6 +43,15 @@ RATE = 1000.0
 COUNTING_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
 
 
+def _reap(process: subprocess.Popen[bytes]) -> None:
+    """Wait for a terminated node; kill it if it hangs, so no test leaves a process behind."""
+    try:
+        process.wait(30)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait(5)
+
+
 def _wait_for(condition: Callable[[], bool], what: str, timeout_s: float = 20.0) -> None:
     # The deadline only stops a hung test; what is asserted is the condition itself.
     deadline = time.monotonic() + timeout_s
@@ -373,7 +382,7 @@ def test_emulator_executable_feeds_a_driver_over_udp(graph: Graph, ros_env: dict
         for process in processes:
             process.terminate()
         for process in processes:
-            process.wait(30)
+            _reap(process)
 
 
 def test_emulator_unplugged_and_silent_are_reported_and_recovered(
@@ -428,4 +437,4 @@ def test_emulator_unplugged_and_silent_are_reported_and_recovered(
         for process in processes:
             process.terminate()
         for process in processes:
-            process.wait(30)
+            _reap(process)
