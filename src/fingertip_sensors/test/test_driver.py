@@ -8,6 +8,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from _polling import wait_for
 from fingertip_sensors.calibration import Calibration, load_calibration
 from fingertip_sensors.codec import make_decoder, make_encoder
 from fingertip_sensors.driver import LinkState, Sample, SensorDriver
@@ -17,15 +18,6 @@ from fingertip_sensors.transport import SerialTransport, TransportError
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 SENSORS = {"pd3": "dle", "micro_sensor": "hexline"}
-
-
-def _wait_for(condition: Callable[[], bool], what: str, timeout_s: float = 10.0) -> None:
-    # A generous deadline only guards against hanging; the assertion is on the condition.
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.005)
 
 
 class Rig:
@@ -66,7 +58,7 @@ class Rig:
             on_state=lambda state, _reason: self.states.append(state),
         )
         self.driver.start()
-        _wait_for(lambda: self.driver.stats().state is LinkState.CONNECTED, "the driver to open the pty")
+        wait_for(lambda: self.driver.stats().state is LinkState.CONNECTED, "the driver to open the pty")
         self.prime()
 
     def prime(self) -> None:
@@ -90,7 +82,7 @@ class Rig:
             sent.append(self.emulator.emit())
             time.sleep(0.001)  # no faster than the nominal 1 kHz the clock assumes
         good = sum(1 for s in sent if s.delivered and not s.damaged)
-        _wait_for(lambda: len(self.samples) >= before + good, f"{good} samples")
+        wait_for(lambda: len(self.samples) >= before + good, f"{good} samples")
         return sent
 
     def close(self) -> None:
@@ -176,10 +168,10 @@ def test_unplug_and_replug_recovers_and_reanchors(rig_factory: Callable[..., Rig
     rig.send(50)
     last_before = rig.samples[-1].sequence
     rig.link.unplug()
-    _wait_for(lambda: LinkState.DISCONNECTED in rig.states, "the driver to see the unplug")
+    wait_for(lambda: LinkState.DISCONNECTED in rig.states, "the driver to see the unplug")
     unplugged = sum(not rig.emulator.emit().delivered for _ in range(30))  # the device keeps counting
     rig.link.plug()
-    _wait_for(lambda: rig.driver.stats().connects >= 2, "the driver to reopen the port")
+    wait_for(lambda: rig.driver.stats().connects >= 2, "the driver to reopen the port")
     rig.prime()
     first_after = rig.samples[-1].sequence
     assert rig.samples[-1].stamp_ns > rig.samples[-2].stamp_ns
@@ -198,9 +190,9 @@ def test_unplug_and_replug_recovers_and_reanchors(rig_factory: Callable[..., Rig
 def test_silent_device_is_reported_then_resumes(rig_factory: Callable[..., Rig]) -> None:
     rig = rig_factory("pd3", "dle", silence_timeout_s=0.2)
     rig.send(20)
-    _wait_for(lambda: rig.driver.stats().state is LinkState.SILENT, "the silence to be reported")
+    wait_for(lambda: rig.driver.stats().state is LinkState.SILENT, "the silence to be reported")
     assert "no data" in rig.driver.stats().last_error
-    _wait_for(lambda: rig.driver.stats().state is LinkState.CONNECTED, "the driver to reopen")
+    wait_for(lambda: rig.driver.stats().state is LinkState.CONNECTED, "the driver to reopen")
     rig.prime()
     before = len(rig.samples)
     rig.send(30)
@@ -244,7 +236,7 @@ def test_missing_port_is_reported_and_retried(tmp_path: Path) -> None:
         on_state=lambda state, reason: errors.append(reason),
     )
     driver.start()
-    _wait_for(lambda: driver.stats().state is LinkState.DISCONNECTED, "the open failure")
+    wait_for(lambda: driver.stats().state is LinkState.DISCONNECTED, "the open failure")
     driver.stop()
     assert "nothing" in errors[0]
     with pytest.raises(TransportError, match="not open"):

@@ -10,7 +10,7 @@ import math
 import subprocess
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +21,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 rclpy = pytest.importorskip("rclpy")
 
+from _polling import wait_for  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from fingertip_sensors.calibration import Calibration, load_calibration  # noqa: E402
 from fingertip_sensors.codec import make_encoder  # noqa: E402
@@ -50,15 +51,6 @@ def _reap(process: subprocess.Popen[bytes]) -> None:
     except subprocess.TimeoutExpired:
         process.kill()
         process.wait(5)
-
-
-def _wait_for(condition: Callable[[], bool], what: str, timeout_s: float = 20.0) -> None:
-    # The deadline only stops a hung test; what is asserted is the condition itself.
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.01)
 
 
 @dataclass
@@ -111,7 +103,7 @@ class Graph:
         try:
             assert client.wait_for_service(timeout_sec=timeout_s), f"service {name} not offered"
             future = client.call_async(request)
-            _wait_for(future.done, f"reply of {name}", timeout_s)
+            wait_for(future.done, f"reply of {name}", timeout_s)
             return future.result()
         finally:
             self.node.destroy_client(client)
@@ -200,7 +192,7 @@ def test_published_si_values_match_what_the_emulator_sent(sensors: dict[str, Sen
     start = len(sensor.messages)
     sent = sensor.send(300)
     expected = sum(f.delivered for f in sent)
-    _wait_for(lambda: len(sensor.messages) >= start + expected, f"{expected} messages")
+    wait_for(lambda: len(sensor.messages) >= start + expected, f"{expected} messages")
     got = sensor.messages[start : start + expected]
     by_index = {f.sequence % 20000: f for f in sent}
     outputs = sensor.calibration.outputs
@@ -237,7 +229,7 @@ def _latest_status(graph: Graph, node: str) -> dict[str, str]:
 def test_diagnostics_report_rate_and_counters(graph: Graph, sensors: dict[str, Sensor]) -> None:
     for sensor in sensors.values():
         sensor.send(50)
-        _wait_for(lambda s=sensor: _latest_status(graph, s.node).get("connection") == "connected", "a report")
+        wait_for(lambda s=sensor: _latest_status(graph, s.node).get("connection") == "connected", "a report")
         status = _latest_status(graph, sensor.node)
         for key in ("rate_hz", "lost_samples", "checksum_errors", "resyncs", "saturated_samples", "connects"):
             assert key in status
@@ -254,7 +246,7 @@ def _messages_stamped_after(sensor: Sensor, after_ns: int, count: int) -> list[W
         return [m for m in list(sensor.messages)
                 if m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec > after_ns]
 
-    _wait_for(lambda: len(later()) >= count, f"{count} messages stamped after the service reply")
+    wait_for(lambda: len(later()) >= count, f"{count} messages stamped after the service reply")
     return later()[:count]
 
 
@@ -316,7 +308,7 @@ def test_unplug_and_replug_recovers(graph: Graph, sensors: dict[str, Sensor]) ->
     sensor = sensors["micro_sensor"]
     sensor.send(20)
     sensor.link.unplug()
-    _wait_for(
+    wait_for(
         lambda: (report := _latest_status(graph, sensor.node)).get("connection") == "disconnected"
         and report["level"] == "2",  # ERROR
         "the unplug report at level ERROR",
@@ -326,10 +318,10 @@ def test_unplug_and_replug_recovers(graph: Graph, sensors: dict[str, Sensor]) ->
     start = len(sensor.messages)
     sent = sensor.send(100)
     expected = sum(f.delivered for f in sent)
-    _wait_for(lambda: len(sensor.messages) >= start + expected, "messages after the replug")
+    wait_for(lambda: len(sensor.messages) >= start + expected, "messages after the replug")
     indices = [sensor.ramp.index_of(m.wrench.torque.y) for m in sensor.messages[start : start + expected]]
     assert indices == [f.sequence % 20000 for f in sent if f.delivered][: len(indices)]
-    _wait_for(
+    wait_for(
         lambda: _latest_status(graph, sensor.node).get("connection") == "connected", "the reconnect report"
     )
     assert int(_latest_status(graph, sensor.node)["connects"]) >= 2
@@ -371,7 +363,7 @@ def test_emulator_executable_feeds_a_driver_over_udp(graph: Graph, ros_env: dict
         ),
     ]
     try:
-        _wait_for(lambda: len(received) >= 200, "200 messages over UDP")
+        wait_for(lambda: len(received) >= 200, "200 messages over UDP")
         for msg in received[-100:]:
             # The waveform's friction opposes the +x drag (cross-talk in the matrix adds a hair).
             assert msg.wrench.force.x <= 1e-3
@@ -413,8 +405,8 @@ def test_emulator_unplugged_and_silent_are_reported_and_recovered(
 
     def streaming() -> None:
         count = len(received)
-        _wait_for(lambda: len(received) > count + 100, "messages")
-        _wait_for(lambda: status().get("connection") == "connected", "a connected report")
+        wait_for(lambda: len(received) > count + 100, "messages")
+        wait_for(lambda: status().get("connection") == "connected", "a connected report")
 
     try:
         streaming()
@@ -425,7 +417,7 @@ def test_emulator_unplugged_and_silent_are_reported_and_recovered(
             assert result.successful, result.reason
             expected = "disconnected" if name == "plugged" else "silent"
             # One report must say both: a second read could already show the next reconnect attempt.
-            _wait_for(
+            wait_for(
                 lambda e=expected: (report := status()).get("connection") == e and report["level"] == "2",
                 f"the {expected} report at level ERROR",
             )
