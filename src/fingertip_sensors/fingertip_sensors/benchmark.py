@@ -109,7 +109,7 @@ class _Probe:
 
 
 @contextmanager
-def _probe(topic: str) -> Iterator[_Probe]:
+def _probe(topic: str, reliable: bool = True) -> Iterator[_Probe]:
     import rclpy  # noqa: PLC0415  # the rest of the module is importable without ROS
     from diagnostic_msgs.msg import DiagnosticArray  # noqa: PLC0415
     from geometry_msgs.msg import WrenchStamped  # noqa: PLC0415
@@ -129,7 +129,10 @@ def _probe(topic: str) -> Iterator[_Probe]:
         for status in msg.status:
             probe.diagnostics[status.name.split(":")[0]] = {kv.key: kv.value for kv in status.values}
 
-    qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+    # Reliable (the default) makes the driver's reliable writer run its full protocol (heartbeats,
+    # acknowledgements); best effort is what consumers are told to use (sensor-data QoS).
+    reliability = ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
+    qos = QoSProfile(depth=5000, reliability=reliability)
     node.create_subscription(WrenchStamped, topic, on_wrench, qos)
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 50)
     executor = SingleThreadedExecutor(context=context)
@@ -192,6 +195,7 @@ def bench(
     *,
     driver_cpus: set[int] | None = None,
     own_cpus: set[int] | None = None,
+    reliable_subscriber: bool = True,
 ) -> None:
     """One driver's run; ``driver_cpus`` pins the driver (None: not pinned), ``own_cpus`` this
     process, i.e. the emulator and the subscriber (None: as it is)."""
@@ -200,7 +204,7 @@ def bench(
     if own_cpus is not None:
         _pin(os.getpid(), own_cpus)  # before the emulator's and the subscriber's threads start
     ramp = IndexedRamp(rate_hz, abs(calibration.matrix[-1][-1]), (-0.2, 1.5), _MODULUS)
-    with tempfile.TemporaryDirectory() as tmp, _probe(topic) as probe:
+    with tempfile.TemporaryDirectory() as tmp, _probe(topic, reliable_subscriber) as probe:
         link = PtyLink(Path(tmp) / sensor)
         link.plug()
         capacity = int((duration_s + corrupt_s + 30) * rate_hz)
@@ -246,7 +250,8 @@ def bench(
                 if driver_cpus is None
                 else f"pinned: driver on CPU {sorted(driver_cpus)}, emulator + subscriber on CPU {cpus}"
             )
-            print(f"== {exe} ({codec}, {calibration.sensor}), {placement}")
+            subscriber = "reliable" if reliable_subscriber else "best effort (sensor data)"
+            print(f"== {exe} ({codec}, {calibration.sensor}), {placement}, {subscriber} subscriber")
             print(f"  1-min load average: {load0:.2f} at the start, {load1:.2f} at the end of the clean run")
             rate = len(window) / (wall1 - wall0)
             print(f"  clean run: {wall1 - wall0:.1f} s, {len(window)} frames sent ({rate:.1f} Hz)")
@@ -311,6 +316,14 @@ def main(argv: list[str] | None = None) -> None:
         help="pin the driver to one CPU and this process (emulator, subscriber) to another, let the "
         "scheduler place them, or both one after the other (default)",
     )
+    parser.add_argument(
+        "--subscriber-qos",
+        choices=("reliable", "sensor_data"),
+        default="sensor_data",
+        help="the benchmark's subscription: sensor_data (default: best effort, keep last 5, how the "
+        "issue and REP 2003 have consumers subscribe to a reliable sensor publisher) or reliable "
+        "(the driver's writer then also exchanges heartbeats and acknowledgements)",
+    )
     options = parser.parse_args(argv)
     if os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST" or not os.environ.get("ROS_DOMAIN_ID"):
         sys.exit("benchmark: source scripts/env.sh first (DDS must stay on loopback, in a domain of its own)")
@@ -326,6 +339,7 @@ def main(argv: list[str] | None = None) -> None:
                 options.rate,
                 driver_cpus=driver_cpus,
                 own_cpus=own_cpus,
+                reliable_subscriber=options.subscriber_qos == "reliable",
             )
 
 

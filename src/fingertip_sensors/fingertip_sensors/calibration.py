@@ -21,9 +21,10 @@ The YAML format is documented in the package README. In short::
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from operator import gt, mul, sub
+from functools import reduce
+from operator import add, gt, mul, sub
 from pathlib import Path
 from typing import Any
 
@@ -85,6 +86,7 @@ class Calibration:
         self._scale: tuple[float, ...] | None = (
             tuple(row[i] for i, row in enumerate(self.matrix)) if diagonal else None
         )
+        self._converter: Converter | None = None
 
     def _fail(self, key: str, problem: str) -> CalibrationError:
         return CalibrationError(f"calibration {self.source}: {key}: {problem}")
@@ -129,7 +131,9 @@ class Calibration:
             values = list(map(mul, map(sub, counts, self.offset), self._scale))
         else:
             centred = tuple(map(sub, counts, self.offset))
-            values = [sum(map(mul, row, centred)) for row in self.matrix]
+            # Left to right (not sum(), which compensates float rounding from Python 3.12 on): the
+            # same arithmetic as ``converter``.
+            values = [reduce(add, map(mul, row, centred), 0.0) for row in self.matrix]
         t = self.temperature
         if t is not None and temperature_counts is not None:
             delta = t.celsius(temperature_counts) - t.reference
@@ -159,6 +163,22 @@ class Calibration:
         counts = tuple(int(min(max(round(float(c)), low), high)) for c in raw)
         return counts, temperature_counts
 
+    def converter(self) -> Converter:
+        """``to_si`` and ``saturated`` fused into one function for this calibration's numbers.
+
+        The driver's per-sample hot path: ``convert(counts, temperature_counts)`` returns
+        ``(values, saturated)`` equal to ``(to_si(counts, t), saturated(counts, to_si(counts, t)))``
+        (same operations in the same order, so the same floats). It is generated source, as
+        ``collections.namedtuple`` does: the matrix, offsets and limits become literals and the
+        channels plain locals, so a sample takes a dozen arithmetic steps in one call instead of
+        several calls, ``map`` objects and temporary tuples; at 1 kHz, after each wake-up the
+        interpreter runs with cold caches and every such step costs several times its hot price.
+        ``counts`` must have one entry per channel (a decoder of this layout guarantees it).
+        """
+        if self._converter is None:
+            self._converter = _compile_converter(self)
+        return self._converter
+
     def saturated(self, counts: Sequence[int], values: Sequence[float]) -> bool:
         """True when the A/D clipped or any output lies beyond its rated range."""
         low, high = self.adc_range
@@ -169,6 +189,47 @@ class Calibration:
     def quantum(self) -> tuple[float, ...]:
         """The SI change one count on each channel can make in each output (for tolerances)."""
         return tuple(sum(abs(m) for m in row) for row in self.matrix)
+
+
+Converter = Callable[[Sequence[int], "int | None"], tuple[tuple[float, ...], bool]]
+"""``(counts, temperature_counts) -> (SI values, saturated)``: see ``Calibration.converter``."""
+
+
+def _compile_converter(calibration: Calibration) -> Converter:
+    # Every number is written with repr(), which round-trips a float exactly; validation made them
+    # all finite, so no inf/nan literal can appear. Terms that cannot change the result are left
+    # out: a zero offset (c - 0.0 is c as a float, and float * int converts the int exactly) and a
+    # zero matrix entry (adding +-0.0 to a sum changes at most the sign of a zero result).
+    cal = calibration
+    channels = len(cal.offset)
+    names = [f"c{j}" for j in range(channels)]
+    lines = ["def convert(counts, temperature_counts):", f"    {', '.join(names)}, = counts"]
+    low, high = cal.adc_range
+    clipped = " or ".join(f"{c} <= {low} or {c} >= {high}" for c in names)
+    for j, o in enumerate(cal.offset):
+        if o != 0.0:
+            lines.append(f"    c{j} = c{j} - {o!r}")
+    for i, row in enumerate(cal.matrix):
+        if cal._scale is not None:  # diagonal: as to_si, (c - offset) * scale
+            terms = [f"c{i} * {row[i]!r}"]
+        else:
+            terms = [f"{m!r} * c{j}" for j, m in enumerate(row) if m != 0.0] or ["0.0"]
+        lines.append(f"    v{i} = {' + '.join(terms)}")
+    t = cal.temperature
+    if t is not None:
+        lines.append("    if temperature_counts is not None:")
+        lines.append(f"        delta = {t.scale!r} * temperature_counts + {t.offset!r} - {t.reference!r}")
+        for i, (z, s) in enumerate(zip(t.zero_drift, t.span_drift, strict=True)):
+            lines.append(f"        v{i} = (v{i} - {z!r} * delta) / (1.0 + {s!r} * delta)")
+    values = [f"v{i}" for i in range(len(cal.outputs))]
+    # abs(v) > rated, written as two comparisons (a NaN compares False either way, as abs does).
+    beyond = " or ".join(f"{v} > {r!r} or {v} < {-r!r}" for v, r in zip(values, cal.rated, strict=True))
+    lines.append(f"    return ({', '.join(values)},), bool({clipped} or {beyond})")
+    namespace: dict[str, Any] = {}
+    exec("\n".join(lines), namespace)  # source built above from validated floats only
+    convert: Converter = namespace["convert"]
+    convert.__doc__ = f"counts to (SI, saturated) for calibration {cal.source}"
+    return convert
 
 
 def shipped_calibration(name: str) -> str:

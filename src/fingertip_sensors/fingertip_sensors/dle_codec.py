@@ -30,6 +30,9 @@ _COUNT_MAX = (1 << 15) - 1
 # Decoder states.
 _HUNT, _HUNT_DLE, _BODY, _BODY_DLE, _BCC = range(5)
 
+# RawFrame's generated __new__ is a Python function; the hot path builds the tuple in one C call.
+_new_frame = tuple.__new__
+
 
 def _payload_length(layout: FrameLayout) -> int:
     return _HEADER + 2 * (layout.channels + (1 if layout.with_temperature else 0))
@@ -73,6 +76,7 @@ class DleDecoder:
         self._layout = layout
         self._length = _payload_length(layout)
         self._struct = struct.Struct("<BBHB" + "h" * ((self._length - _HEADER) // 2))
+        self._wire_length = self._length + 5  # a frame without stuffed bytes: DLE STX .. DLE ETX BCC
         self._state = _HUNT
         self._body = bytearray()
         self._body_wire = 0  # bytes of the current frame as sent, for the discard count
@@ -85,6 +89,23 @@ class DleDecoder:
         self._body_wire = 0
 
     def feed(self, data: bytes) -> list[RawFrame]:
+        # The usual read at 1 kHz: exactly one whole frame without stuffed bytes, between frames.
+        # Checked here in a few comparisons; anything else (or a bad frame) takes the full parser.
+        if (
+            self._state == _HUNT
+            and len(data) == self._wire_length
+            and data[0] == DLE
+            and data[1] == STX
+            and data[-3] == DLE
+            and data[-2] == ETX
+            and data.find(_DLE_BYTE, 2, -3) < 0
+        ):
+            frame = self._whole(data, 2, data[-1])
+            if frame is not None:
+                return [frame]
+        return self._feed(data)
+
+    def _feed(self, data: bytes) -> list[RawFrame]:
         # A state machine over the bytes, except that the runs it only copies or skips (plain body
         # bytes up to the next DLE, stray bytes before one) are found with bytes.find and moved as
         # one slice: a frame takes a handful of steps instead of one Python iteration per byte.
@@ -194,8 +215,8 @@ class DleDecoder:
         fields = self._struct.unpack_from(data, first)
         self.stats.good_frame()
         if self._layout.with_temperature:
-            return RawFrame(fields[2], fields[4:-1], fields[-1], fields[3])
-        return RawFrame(fields[2], fields[4:], None, fields[3])
+            return _new_frame(RawFrame, (fields[2], fields[4:-1], fields[-1], fields[3]))
+        return _new_frame(RawFrame, (fields[2], fields[4:], None, fields[3]))
 
     def _finish(self, bcc: int) -> RawFrame | None:
         body = self._body

@@ -13,6 +13,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from operator import sub
 from typing import NamedTuple
 
 from fingertip_sensors.calibration import Calibration
@@ -40,6 +41,11 @@ class Sample(NamedTuple):
     values: tuple[float, ...]
     temperature_c: float | None
     saturated: bool
+
+
+# A NamedTuple's generated __new__ is a Python function; the reader builds one Sample per sample
+# with one C call instead.
+_new_sample = tuple.__new__
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,10 +101,14 @@ class SensorDriver:
         self._transport = transport
         self._decoder = decoder
         self._calibration = calibration
-        self._clock_ns = clock_ns
+        self.clock_ns = clock_ns
+        """Host time the stamps are anchored to [ns]; may be replaced while running (read once
+        per read), e.g. when the node's clock switches to or from simulated time."""
         self._on_sample = on_sample
         self._on_state = on_state
         self._sample_clock = SampleClock(rate_hz, calibration.layout.counter_modulus, use_counter)
+        self._stamp = self._sample_clock.stamp
+        self._convert = calibration.converter()
         self._silence_s = silence_timeout_s
         self._backoff_initial = backoff_initial_s
         self._backoff_max = backoff_max_s
@@ -186,29 +196,38 @@ class SensorDriver:
 
     def _read_until_fault(self) -> bool:
         """Read until the link breaks, falls silent or the driver stops; True if any frame arrived."""
+        # The loop runs once per read, i.e. once per sample at 1 kHz, and after each wake-up the
+        # interpreter runs with cold caches, so every step costs several times its hot price:
+        # everything it calls is looked up once here, and a read costs three clock calls.
         transport = self._transport
-        decoder = self._decoder
+        read = transport.read
+        feed = self._decoder.feed
+        handle = self._handle
+        stopped = self._stop.is_set
+        monotonic_ns = time.monotonic_ns
+        handled = self.handling_ns.append
+        silence_ns = int(self._silence_s * 1e9)
         got_frames = False
-        last_data = time.monotonic()
+        last_data = monotonic_ns()
         try:
-            while not self._stop.is_set():
-                data = transport.read()
-                receive_ns = self._clock_ns()
+            while not stopped():
+                data = read()
+                receive_ns = self.clock_ns()
+                started = monotonic_ns()
                 if not data:
-                    silent_for = time.monotonic() - last_data
-                    if silent_for > self._silence_s:
+                    if started - last_data > silence_ns:
+                        silent_for = (started - last_data) / 1e9
                         raise _SilentError(f"no data from {transport.description} for {silent_for:.2f} s")
                     continue
-                started = time.perf_counter_ns()
-                frames = decoder.feed(data)
+                frames = feed(data)
                 if frames:
-                    last_data = time.monotonic()
+                    last_data = started
                     got_frames = True
                     for frame in frames:
-                        self._handle(frame, receive_ns)
+                        handle(frame, receive_ns)
                     # Read returned -> last sample of the chunk handed to the sink (published).
-                    self.handling_ns.append(time.perf_counter_ns() - started)
-                elif time.monotonic() - last_data > self._silence_s:
+                    handled(monotonic_ns() - started)
+                elif started - last_data > silence_ns:
                     # Bytes but no good frame: a wrong codec or baud rate looks like this.
                     link = transport.description
                     raise _SilentError(f"no valid frame from {link} in {self._silence_s:.2f} s")
@@ -219,24 +238,25 @@ class SensorDriver:
         return got_frames
 
     def _handle(self, frame: RawFrame, receive_ns: int) -> None:
-        calibration = self._calibration
-        stamp = self._sample_clock.stamp(frame.sequence, receive_ns)
-        values = calibration.to_si(frame.counts, frame.temperature)
-        saturated = bool(frame.status & STATUS_OVERLOAD) or calibration.saturated(frame.counts, values)
+        sequence, counts, temperature, status = frame
+        stamp_ns, lost, _ = self._stamp(sequence, receive_ns)
+        values, saturated = self._convert(counts, temperature)
+        if status & STATUS_OVERLOAD:
+            saturated = True
         self._samples += 1
-        self._lost += stamp.lost
-        self._saturated += saturated
-        self.tare.add(values)
-        sample = Sample(
-            stamp.stamp_ns,
-            receive_ns,
-            frame.sequence,
-            self.tare.apply(values),
-            calibration.celsius(frame.temperature),
-            saturated,
-        )
+        if lost:
+            self._lost += lost
+        if saturated:
+            self._saturated += 1
+        tare = self.tare
+        if tare.collecting:
+            tare.add(values)
+        bias = tare.subtract
+        if bias is not None:
+            values = tuple(map(sub, values, bias))
+        celsius = None if temperature is None else self._calibration.celsius(temperature)
         try:
-            self._on_sample(sample)
+            self._on_sample(_new_sample(Sample, (stamp_ns, receive_ns, sequence, values, celsius, saturated)))
         except Exception as error:  # a failing consumer must not end the reader
             self._sink_errors += 1
             self._sink_error = f"sample consumer failed: {error!r}"

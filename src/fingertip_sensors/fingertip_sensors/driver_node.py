@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -146,16 +146,11 @@ class DriverNode(Node):
             transport = SerialTransport(p["port"], p["baud_rate"], p["read_timeout"])
             self._hardware_id = p["port"]
         self._ros_clock = self.get_clock()
-        self._sim_time = self._ros_clock.ros_time_is_active
-        self._clock_jumps = self._ros_clock.create_jump_callback(
-            JumpThreshold(min_forward=None, min_backward=None, on_clock_change=True),
-            post_callback=self._on_clock_change,
-        )
         self.driver = SensorDriver(
             transport,
             make_decoder(p["codec"], self.calibration.layout),
             self.calibration,
-            self._now_ns,
+            self._clock_source(self._ros_clock.ros_time_is_active),
             self._publish,
             rate_hz=p["sample_rate"],
             use_counter=p["time_source"] == "device_counter",
@@ -164,10 +159,22 @@ class DriverNode(Node):
             backoff_max_s=p["reconnect_backoff_max"],
             on_state=self._on_state,
         )
+        # Registered once the driver exists (the callback swaps its clock function); the driver has
+        # not started, so a change before this point is caught by reading the state again.
+        self._clock_jumps = self._ros_clock.create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=None, on_clock_change=True),
+            post_callback=self._on_clock_change,
+        )
+        self.driver.clock_ns = self._clock_source(self._ros_clock.ros_time_is_active)
         self._last_stats: DriverStats = self.driver.stats()
         self._report_stats = self._last_stats
-        self._last_temperature: float | None = None
-        self._last_saturated = False
+        self._last_sample: Sample | None = None
+        # The publisher's C handle takes the serialised bytes directly: Publisher.publish wraps the
+        # same call in the handle's context manager (keeps it from being destroyed mid-call) and
+        # two isinstance checks, a few microseconds per message at 1 kHz. Here the guard is not
+        # needed: destroy_node (also what a context shutdown calls) joins the reader thread before
+        # the publisher is destroyed, and a publish after shutdown raises RCLError, handled below.
+        self._publish_raw = self._publisher.handle.publish_raw
         self.create_timer(p["diagnostics_period"], self._report)
         if p["tare_on_start"]:
             self.driver.tare.start(p["tare_samples"])
@@ -177,16 +184,17 @@ class DriverNode(Node):
         )
         self.driver.start()
 
-    def _now_ns(self) -> int:
-        # Without a /clock override ROS time is the system clock (CLOCK_REALTIME): read it directly,
-        # as Clock.now() builds a Time object per call (several microseconds, once per read).
-        if self._sim_time:
-            return int(self._ros_clock.now().nanoseconds)
-        return time.time_ns()
+    def _clock_source(self, sim_time: bool) -> Callable[[], int]:
+        # Without a /clock override ROS time is the system clock (CLOCK_REALTIME): the reader calls
+        # time.time_ns itself, as Clock.now() builds a Time object per call (several microseconds,
+        # once per read). The jump callback swaps the function when simulated time starts or stops.
+        if sim_time:
+            return lambda: int(self._ros_clock.now().nanoseconds)
+        return time.time_ns
 
     def _on_clock_change(self, jump: TimeJump) -> None:
         if jump.clock_change in (ClockChange.ROS_TIME_ACTIVATED, ClockChange.ROS_TIME_DEACTIVATED):
-            self._sim_time = jump.clock_change == ClockChange.ROS_TIME_ACTIVATED
+            self.driver.clock_ns = self._clock_source(jump.clock_change == ClockChange.ROS_TIME_ACTIVATED)
 
     def _on_parameter(self, name: str, value: Any) -> None:
         if name == "frame_id":
@@ -196,13 +204,12 @@ class DriverNode(Node):
         # The message goes out serialised (WrenchCdr): the typed publish of rclpy would convert
         # a WrenchStamped field by field, the largest cost per sample at 1 kHz.
         try:
-            self._publisher.publish(self._cdr.encode(sample.stamp_ns, sample.values))
+            self._publish_raw(self._cdr.encode(sample.stamp_ns, sample.values))
         except RuntimeError:
             if self.context.ok():
                 raise
             return  # shutting down: the reader thread outlives the context by a read timeout
-        self._last_temperature = sample.temperature_c
-        self._last_saturated = sample.saturated
+        self._last_sample = sample  # for diagnostics: one store per sample
 
     def _on_state(self, state: LinkState, reason: str) -> None:
         logger = self.get_logger()
@@ -240,6 +247,7 @@ class DriverNode(Node):
 
     def _report(self) -> None:
         stats = self.driver.stats()
+        last = self._last_sample
         previous, self._report_stats = self._report_stats, stats
         status = DiagnosticStatus()
         status.name = f"{self.get_fully_qualified_name()}: {self.calibration.sensor}"
@@ -270,7 +278,7 @@ class DriverNode(Node):
             "resyncs": str(stats.resyncs),
             "bytes_discarded": str(stats.bytes_discarded),
             "saturated_samples": str(stats.saturated_samples),
-            "saturated_now": str(self._last_saturated),
+            "saturated_now": str(last is not None and last.saturated),
             "connects": str(stats.connects),
             "counter_jumps": str(stats.counter_jumps),
             "tare_bias": ", ".join(f"{b:.6g}" for b in self.driver.tare.bias),
@@ -280,8 +288,8 @@ class DriverNode(Node):
         if handling:
             values["read_to_publish_ms_median"] = f"{handling[len(handling) // 2] / 1e6:.3f}"
             values["read_to_publish_ms_p99"] = f"{handling[int(0.99 * (len(handling) - 1))] / 1e6:.3f}"
-        if self._last_temperature is not None:
-            values["temperature_c"] = f"{self._last_temperature:.2f}"
+        if last is not None and last.temperature_c is not None:
+            values["temperature_c"] = f"{last.temperature_c:.2f}"
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray()
         array.header.stamp = self._ros_clock.now().to_msg()

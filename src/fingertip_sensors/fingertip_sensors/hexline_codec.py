@@ -26,6 +26,8 @@ _COUNT_SIGN = 1 << (_COUNT_BITS - 1)
 _TEMP_SIGN = 1 << 15
 _START = 0x24  # '$'
 _END = 0x0A  # '\n'
+# RawFrame's generated __new__ is a Python function; the hot path builds the tuple in one C call.
+_new_frame = tuple.__new__
 
 
 def _line_length(layout: FrameLayout) -> int:
@@ -36,6 +38,19 @@ def _line_length(layout: FrameLayout) -> int:
 
 def _checksum(body: bytes) -> int:
     return reduce(xor, body, 0)
+
+
+def _checksum_fold(body: bytes) -> int:
+    """``_checksum`` of at most 32 bytes in a few big-integer steps instead of one call per byte:
+    XOR-ing the number with itself shifted by half its width leaves the XOR of the two halves in
+    the low half; halving down to 8 bits leaves the XOR of all bytes (the bits above are ignored)."""
+    x = int.from_bytes(body, "little")
+    x ^= x >> 128
+    x ^= x >> 64
+    x ^= x >> 32
+    x ^= x >> 16
+    x ^= x >> 8
+    return x & 0xFF
 
 
 def _line_pattern(layout: FrameLayout) -> re.Pattern[bytes]:
@@ -91,6 +106,15 @@ class HexLineDecoder:
         self._in_line = False
 
     def feed(self, data: bytes) -> list[RawFrame]:
+        # The usual read at 1 kHz: exactly one whole good line, between lines; anything else (or a
+        # bad line) takes the full parser.
+        if not self._in_line and len(data) == self._length:
+            frame = self._whole(data, 0)
+            if frame is not None:
+                return [frame]
+        return self._feed(data)
+
+    def _feed(self, data: bytes) -> list[RawFrame]:
         frames: list[RawFrame] = []
         stats = self.stats
         line = self._line
@@ -147,19 +171,22 @@ class HexLineDecoder:
         match = self._pattern.match(data, start)
         if match is None:
             return None
-        sequence, *values, check = match.groups()
-        if int(check, 16) != _checksum(data[start + 1 : start + self._length - 5]):
+        fields = match.groups()
+        body = data[start + 1 : start + self._length - 5]
+        if int(fields[-1], 16) != (_checksum_fold(body) if len(body) <= 32 else _checksum(body)):
             return None
         self.stats.good_frame()
-        return self._frame(sequence, values)
+        return self._frame(fields)
 
-    def _frame(self, sequence: bytes, values: list[bytes]) -> RawFrame:
+    def _frame(self, fields: tuple[bytes, ...]) -> RawFrame:
+        """The frame of a matched line's groups: counter, channels, [temperature], check."""
         # Two's complement by flipping the sign bit and subtracting its weight (no branch, no call).
+        channels = self._layout.channels
         temperature = None
         if self._layout.with_temperature:
-            temperature = (int(values.pop(), 16) ^ _TEMP_SIGN) - _TEMP_SIGN
-        counts = tuple([(int(v, 16) ^ _COUNT_SIGN) - _COUNT_SIGN for v in values])
-        return RawFrame(int(sequence, 16), counts, temperature)
+            temperature = (int(fields[channels + 1], 16) ^ _TEMP_SIGN) - _TEMP_SIGN
+        counts = tuple([(int(v, 16) ^ _COUNT_SIGN) - _COUNT_SIGN for v in fields[1 : channels + 1]])
+        return _new_frame(RawFrame, (int(fields[0], 16), counts, temperature, 0))
 
     def _parse(self, line: bytes) -> RawFrame | None:
         stats = self.stats
@@ -168,10 +195,10 @@ class HexLineDecoder:
             stats.malformed += 1
             stats.discard(len(line), lost_framing=False)
             return None
-        sequence, *values, check = match.groups()
-        if int(check, 16) != _checksum(line[1:-5]):
+        fields = match.groups()
+        if int(fields[-1], 16) != _checksum(line[1:-5]):
             stats.checksum_errors += 1
             stats.discard(len(line), lost_framing=False)
             return None
         stats.good_frame()
-        return self._frame(sequence, values)
+        return self._frame(fields)

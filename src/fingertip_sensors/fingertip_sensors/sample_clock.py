@@ -21,6 +21,11 @@ class Stamp(NamedTuple):
     """True when this sample started a new time anchor (first sample, or counter discontinuity)."""
 
 
+# A NamedTuple's generated __new__ is a Python function; building the tuple directly is one C call
+# (``stamp`` runs once per sample).
+_new_stamp = tuple.__new__
+
+
 class SampleClock:
     """Turns (counter, receive time) into (stamp, lost count)."""
 
@@ -69,27 +74,32 @@ class SampleClock:
         if last is None:
             return self._anchor(receive_ns, 0)
         delta = (sequence - last) % self._modulus
-        elapsed_s = max(0, receive_ns - self._last_receive_ns) / _NS
-        plausible = elapsed_s * self._rate + self._slack * self._rate + 16
-        if self._reopened:
-            self._reopened = False
-            unambiguous = elapsed_s * self._rate < self._modulus // 2
-            lost = delta - 1 if unambiguous and 0 < delta <= plausible else 0
-            return self._anchor(receive_ns, lost)
-        if delta == 0 or delta > self._modulus // 2 or delta > plausible:
-            # Duplicate, backwards or impossible jump: the device restarted its counter.
-            self.counter_jumps += 1
-            return self._anchor(receive_ns, 0)
+        since_ns = receive_ns - self._last_receive_ns
+        if delta != 1 or self._reopened:
+            # Not simply the next sample (a step of 1 is always plausible and never a restart, so
+            # the usual case skips these checks).
+            elapsed_s = max(0, since_ns) / _NS
+            plausible = elapsed_s * self._rate + self._slack * self._rate + 16
+            if self._reopened:
+                self._reopened = False
+                unambiguous = elapsed_s * self._rate < self._modulus // 2
+                lost = delta - 1 if unambiguous and 0 < delta <= plausible else 0
+                return self._anchor(receive_ns, lost)
+            if delta == 0 or delta > self._modulus // 2 or delta > plausible:
+                # Duplicate, backwards or impossible jump: the device restarted its counter.
+                self.counter_jumps += 1
+                return self._anchor(receive_ns, 0)
         self._n += delta
         nominal = self._n * self._period_ns
         candidate = receive_ns - nominal
-        allowed = self._offset_ns + self._drift * (receive_ns - self._last_receive_ns)
-        self._offset_ns = min(allowed, candidate)
+        allowed = self._offset_ns + self._drift * since_ns
+        offset = self._offset_ns = allowed if allowed < candidate else candidate
         self._last_receive_ns = receive_ns
-        stamp = int(nominal + self._offset_ns) if self._use_counter else receive_ns
-        stamp = max(stamp, self._last_stamp_ns + 1)
+        stamp = int(nominal + offset) if self._use_counter else receive_ns
+        if stamp <= self._last_stamp_ns:
+            stamp = self._last_stamp_ns + 1
         self._last_stamp_ns = stamp
-        return Stamp(stamp, delta - 1, False)
+        return _new_stamp(Stamp, (stamp, delta - 1, False))
 
     def _anchor(self, receive_ns: int, lost: int) -> Stamp:
         self._n = 0

@@ -26,14 +26,15 @@ class Tare:
         self._seen = 0
         self._sums = [0.0] * outputs
         self._counts = [0] * outputs
+        # Plain attributes for the reader's per-sample path, which reads them without the lock (a
+        # reference read is atomic): ``collecting`` says whether ``add`` wants samples,
+        # ``subtract`` is the bias, or None while it is zero (nothing to subtract).
+        self.collecting = False
+        self.subtract: tuple[float, ...] | None = None
 
     @property
     def bias(self) -> tuple[float, ...]:
         return self._bias
-
-    @property
-    def collecting(self) -> bool:
-        return not self._done.is_set()
 
     def start(self, samples: int) -> None:
         if samples < 1:
@@ -44,6 +45,7 @@ class Tare:
             self._sums = [0.0] * self._outputs
             self._counts = [0] * self._outputs
             self._done.clear()
+            self.collecting = True
 
     def add(self, values: Sequence[float]) -> bool:
         """Feed one raw (untared) sample; True when this sample completed a tare."""
@@ -59,9 +61,17 @@ class Tare:
             self._seen += 1
             if self._seen < self._target:
                 return False
-            self._bias = tuple(s / c if c else 0.0 for s, c in zip(self._sums, self._counts, strict=True))
-            self._done.set()
+            self._set_bias(tuple(s / c if c else 0.0 for s, c in zip(self._sums, self._counts, strict=True)))
+            self._finish()
             return True
+
+    def _set_bias(self, bias: tuple[float, ...]) -> None:
+        self._bias = bias
+        self.subtract = bias if any(bias) else None
+
+    def _finish(self) -> None:
+        self.collecting = False
+        self._done.set()
 
     def wait(self, timeout: float) -> bool:
         """Block until a running tare has finished; False on timeout."""
@@ -70,16 +80,16 @@ class Tare:
     def cancel(self) -> None:
         """Abandon a running tare; the bias stays as it was."""
         with self._lock:
-            self._done.set()
+            self._finish()
 
     def reset(self) -> None:
         """Drop the bias (and any tare in progress)."""
         with self._lock:
-            self._bias = (0.0,) * self._outputs
-            self._done.set()
+            self._set_bias((0.0,) * self._outputs)
+            self._finish()
 
     def apply(self, values: Sequence[float]) -> tuple[float, ...]:
-        bias = self._bias
-        if not any(bias):
+        bias = self.subtract
+        if bias is None:
             return tuple(values)  # untared (the usual case): subtracting zeros changes nothing
         return tuple(map(sub, values, bias))

@@ -39,7 +39,10 @@ class SerialTransport:
         self._port = port
         self._baud = baud_rate
         self._timeout = read_timeout_s
+        self._timeout_ms = 1000.0 * read_timeout_s
         self._serial: serial.Serial | None = None
+        self._fd = -1
+        self._poll: select.poll | None = None
 
     def open(self) -> None:
         try:
@@ -49,20 +52,23 @@ class SerialTransport:
         except (serial.SerialException, OSError, ValueError) as error:
             raise TransportError(f"cannot open {self.description}: {error}") from error
         self._serial = link
+        # pyserial opened and configured the port; the hot path waits on its descriptor directly,
+        # through a poll object registered once (select would build and scan fd lists per call).
+        self._fd = link.fileno()
+        self._poll = select.poll()
+        self._poll.register(self._fd, select.POLLIN)
 
     def read(self) -> bytes:
-        link = self._serial
-        if link is None:
+        poll = self._poll
+        if poll is None:
             raise TransportError(f"{self.description} is not open")
-        # pyserial opened and configured the port; the hot path waits on its descriptor directly:
-        # one select and one read per wake-up, and whatever is queued (a whole frame or more)
-        # comes back at once instead of waiting for a fixed size (that would add latency).
-        fd = link.fileno()
+        # One poll and one read per wake-up, and whatever is queued (a whole frame or more) comes
+        # back at once instead of waiting for a fixed size (that would add latency). A hang-up is
+        # reported by poll whatever was registered, and the read then fails or returns nothing.
         try:
-            ready, _, _ = select.select([fd], [], [], self._timeout)
-            if not ready:
+            if not poll.poll(self._timeout_ms):
                 return b""
-            data = os.read(fd, 65536)
+            data = os.read(self._fd, 65536)
         except OSError as error:
             raise TransportError(f"{self.description} failed: {error}") from error
         if not data:
@@ -72,6 +78,7 @@ class SerialTransport:
 
     def close(self) -> None:
         link, self._serial = self._serial, None
+        self._poll, self._fd = None, -1
         if link is not None:
             # The device may be gone already; there is nothing left to release then.
             with contextlib.suppress(serial.SerialException, OSError):

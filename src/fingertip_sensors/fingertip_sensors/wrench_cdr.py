@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import struct
 from collections.abc import Sequence
+from operator import itemgetter
 
 from fingertip_sensors.calibration import WRENCH_FIELDS
 
@@ -29,9 +30,7 @@ _NS = 1_000_000_000
 
 class WrenchCdr:
     """Serialises stamped wrenches for one ``frame_id``; ``fields`` (names from ``WRENCH_FIELDS``)
-    are the axes a sample's values fill, in order; the other axes are NaN (not measured).
-
-    One instance serves one publishing thread (``encode`` reuses a buffer)."""
+    are the axes a sample's values fill, in order; the other axes are NaN (not measured)."""
 
     def __init__(self, frame_id: str, fields: Sequence[str]) -> None:
         unknown = [f for f in fields if f not in WRENCH_FIELDS]
@@ -41,17 +40,19 @@ class WrenchCdr:
         # The doubles align to 8 counted from after the encapsulation: stamp (8) + length (4) + text.
         padding = -(8 + 4 + len(text)) % 8
         self.frame_id = frame_id
-        self._struct = struct.Struct(f"<4siII{len(text)}s{padding}x6d")
-        self._text = text
-        self._slots = tuple(WRENCH_FIELDS.index(f) for f in fields)
-        self._axes = [math.nan] * len(WRENCH_FIELDS)
+        # Everything between the stamp and the doubles is constant (length, text, padding): one
+        # ready-made field. The six axes are picked from (values..., NaN) by one itemgetter, so
+        # ``encode`` (once per sample) runs no Python loop.
+        self._constant = struct.pack("<I", len(text)) + text + bytes(padding)
+        self._pack = struct.Struct(f"<4siI{len(self._constant)}s6d").pack
+        self._count = len(fields)
+        nan_slot = len(fields)
+        self._axes = itemgetter(*(fields.index(f) if f in fields else nan_slot for f in WRENCH_FIELDS))
 
     def encode(self, stamp_ns: int, values: Sequence[float]) -> bytes:
         """The serialised message: ``stamp_ns`` (ns since the epoch) and the values of ``fields``."""
-        if len(values) != len(self._slots):
-            raise ValueError(f"{len(values)} values for {len(self._slots)} fields")
-        axes = self._axes  # only the slots of ``fields`` ever change; the rest stay NaN
-        for slot, value in zip(self._slots, values, strict=True):
-            axes[slot] = value
+        if len(values) != self._count:
+            raise ValueError(f"{len(values)} values for {self._count} fields")
         sec, nanosec = divmod(stamp_ns, _NS)
-        return self._struct.pack(_ENCAPSULATION, sec, nanosec, len(self._text), self._text, *axes)
+        axes = self._axes((*values, math.nan))
+        return self._pack(_ENCAPSULATION, sec, nanosec, self._constant, *axes)

@@ -131,3 +131,61 @@ def test_a_diagonal_matrix_gives_what_the_same_scale_gives() -> None:
     for counts in ([10, -4], [12, 0], [-1000, 1000], [3, 7]):
         assert as_scale.to_si(counts) == as_matrix.to_si(counts)
     assert crossed.to_si([12, 0]) == (0.5 * 2 + 0.25 * 4, 8.0)
+
+
+_MATRICES = st.lists(
+    st.lists(
+        st.floats(-1e3, 1e3, allow_nan=False).map(lambda v: 0.0 if abs(v) < 1.0 else v),
+        min_size=3,
+        max_size=3,
+    ),
+    min_size=1,
+    max_size=3,
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    matrix=_MATRICES,
+    offset=st.lists(st.sampled_from([0.0, 3.0, -2.5]), min_size=3, max_size=3),
+    counts=st.lists(st.integers(-1100, 1100), min_size=3, max_size=3),
+    temperature=st.one_of(st.none(), st.integers(-3000, 3000)),
+    rated=st.floats(1.0, 1e6),
+)
+def test_the_fused_converter_gives_what_to_si_and_saturated_give(
+    matrix: list[list[float]], offset: list[float], counts: list[int], temperature: int | None, rated: float
+) -> None:
+    """The driver's generated converter must be the same arithmetic as ``to_si`` + ``saturated``."""
+    doc = _doc(scale=None, matrix=matrix, offset=offset, channels=3, rated=[rated] * len(matrix))
+    doc["outputs"] = ["force.x", "force.z", "torque.y"][: len(matrix)]
+    if temperature is not None:
+        doc["temperature"] = {
+            "scale": 0.01,
+            "offset": 1.5,
+            "reference": 25.0,
+            "zero_drift": [1e-3, -2e-3, 0.0][: len(matrix)],
+            "span_drift": [-2e-4, 1e-4, 0.0][: len(matrix)],
+        }
+    cal = calibration_from_dict(doc)
+    values, saturated = cal.converter()(counts, temperature)
+    expected = cal.to_si(counts, temperature)
+    assert values == expected
+    assert saturated == cal.saturated(counts, expected)
+
+
+@pytest.mark.parametrize("name", ["pd3.yaml", "micro_sensor.yaml"])
+def test_the_fused_converter_of_the_shipped_files(name: str) -> None:
+    cal = load_calibration(CONFIG / name)
+    convert = cal.converter()
+    t = 1234 if cal.temperature is not None else None
+    low, high = cal.adc_range
+    for counts in ([0, 0, 0], [1, -7, 300], [low, 0, 0], [0, high, 0], [high // 2, low // 3, 12345 % high]):
+        values, saturated = convert(counts, t)
+        assert values == cal.to_si(counts, t)
+        assert saturated == cal.saturated(counts, values)
+    diagonal = calibration_from_dict(_doc())  # the `scale` path, with offsets
+    for counts in ([10, -4], [12, 0], [-1000, 1000], [3, 7]):
+        assert diagonal.converter()(counts, None) == (
+            diagonal.to_si(counts),
+            diagonal.saturated(counts, diagonal.to_si(counts)),
+        )

@@ -11,16 +11,19 @@ from fingertip_sensors.tare import Tare
 def test_tare_averages_and_resets() -> None:
     tare = Tare(2)
     assert tare.apply([1.0, 2.0]) == (1.0, 2.0)
+    assert not tare.collecting and tare.subtract is None
     tare.start(4)
     assert tare.collecting
     done = [tare.add([float(i), math.nan if i == 0 else 10.0]) for i in range(4)]
     assert done == [False, False, False, True]
     assert tare.bias == (1.5, 10.0)  # NaN samples do not count towards that axis' mean
     assert tare.wait(0.0)
+    assert not tare.collecting and tare.subtract == (1.5, 10.0)  # what the reader thread reads
     assert tare.apply([1.5, 11.0]) == (0.0, 1.0)
     assert not tare.add([100.0, 100.0])  # no tare running: the bias stays
     tare.reset()
     assert tare.bias == (0.0, 0.0)
+    assert tare.subtract is None
     with pytest.raises(ValueError, match="samples=0"):
         tare.start(0)
 
