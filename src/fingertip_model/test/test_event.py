@@ -129,3 +129,43 @@ def test_recorded_trajectory_with_reversal_keeps_coulomb_and_energy() -> None:
     assert np.all(np.abs(result.friction) <= limit * (1 + 1e-9) + 1e-15)
     # After the reversal friction changes sign: the drag now pulls towards -x.
     assert result.total_friction[-1] < 0.0 < result.total_friction[len(result.time) // 3]
+
+
+def test_the_sweeps_skip_bound_never_skips_a_sample_below_tolerance() -> None:
+    # The sweep leaves a constraint unsampled until _safe_times says it could reach zero; that
+    # must be a true lower bound of g = a0 + a1 tau + Re(z exp(lam tau)), or an event is missed.
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        m = int(rng.integers(1, 7))
+        lam = rng.normal(0, 1, m) * rng.choice([0.0, 0.3]) - 1j * rng.uniform(1, 50, m)
+        lam.real = -np.abs(lam.real)
+        z = (rng.normal(0, 1, (5, m)) + 1j * rng.normal(0, 1, (5, m))) * rng.uniform(0.01, 1.0)
+        a0 = rng.uniform(-0.5, 5.0, 5)
+        a1 = rng.uniform(-3.0, 1.0, 5)
+        tol = np.full(5, 1e-12)
+        horizon = 4.0
+        safe = EventSolver._safe_times(a0, a1, z, lam, tol, horizon)
+        tau = np.linspace(0.0, horizon, 4001)
+        g = a0[None, :] + np.multiply.outer(tau, a1) + np.real(np.exp(np.multiply.outer(tau, lam)) @ z.T)
+        before = tau[:, None] < safe[None, :]
+        assert np.all(g[before] > tol[0])
+
+
+def test_the_skip_bound_changes_what_is_sampled_not_what_is_found(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    scene = load_scene("paper").replace(duration=1.3)
+    chain = Chain.from_scene(scene)
+
+    def run() -> EventSolver:
+        solver = EventSolver(chain, scene.base_motion(), scene.duration)
+        solver.run()
+        return solver
+
+    fast = run()
+    monkeypatch.setattr(EventSolver, "_safe_times",
+                        staticmethod(lambda a0, *_args: np.zeros_like(a0)))
+    dense = run()
+    assert fast.stats.samples < dense.stats.samples
+    assert fast.stats.segments == dense.stats.segments
+    np.testing.assert_allclose(fast.first_slip, dense.first_slip, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast.event_times(), dense.event_times(), rtol=0, atol=1e-12)

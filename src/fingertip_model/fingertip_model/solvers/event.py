@@ -8,7 +8,10 @@ eigendecomposition (so non-proportional dashpots are exact too) and the affine p
 solution p0 + p1 tau. Everything an event depends on (each free end's velocity, each stuck
 end's required friction) is then a sum of exponentials plus an affine term, evaluated in a
 vectorised sweep at 1/16 of the shortest free period, with a safeguarded Newton polish to
-~1e-13 s. Energies are integrated in closed form over each segment.
+~1e-13 s. The sweep skips what provably cannot reach zero: a constraint whose affine part
+stays above the sum of its modal amplitudes is not sampled until that bound fails, and a dip
+between two samples is ruled out by a Taylor or Hermite bound with the modes' derivative
+bounds. Energies are integrated in closed form over each segment.
 
 At an event the ends at rest (stuck ones and those whose velocity just reached zero) are
 decided from the forces: strictly inside the friction cone -> stick, strictly outside -> slip
@@ -43,8 +46,15 @@ ComplexArray = NDArray[np.complex128]
 IntArray = NDArray[np.int64]
 
 _SAMPLES_PER_PERIOD = 16
-_BATCH = 256
+# Samples per batch of the sweep: the first batch of a segment is small (many segments end
+# soon after they start), later ones double up to the largest, amortising numpy's per-call cost.
+_BATCH_FIRST = 64
+_BATCH = 1024
 _TIME_TOL = 1e-13  # event location [s]
+# Cubic Hermite basis on 9 points of [0, 1] (columns broadcast over the dips checked).
+_U = np.linspace(0.0, 1.0, 9)[:, None]
+_H00, _H10 = 2 * _U**3 - 3 * _U**2 + 1, _U**3 - 2 * _U**2 + _U
+_H01, _H11 = -2 * _U**3 + 3 * _U**2, _U**3 - _U**2
 _MAX_TIE_ENUMERATION = 8
 
 
@@ -66,6 +76,9 @@ class _Mode:
     c_ss_w: FloatArray  # unused rows kept simple: c_b of stuck ends
     minv_f: FloatArray
     step: float  # sampling step, a fraction of the shortest free period
+    # exp(lam k step) for k = 0.._BATCH: a batch of the sweep starting at t0 is then
+    # exp(lam t0) * grid, one complex product per sample instead of one complex exp.
+    grid: ComplexArray
     # Closed-form pieces for the energy integrals.
     vel_modal: ComplexArray  # velocity rows of vec (nF, 2nF)
     pos_modal: ComplexArray
@@ -192,6 +205,8 @@ class EventSolver:
             a_inv=a_inv, obs=obs, obs_modal=(obs @ vec).astype(np.complex128),
             k_fs=self._k[np.ix_(free, stuck)], k_ss=self._k[np.ix_(stuck, stuck)],
             c_ss_w=self._cb[stuck], minv_f=minv, step=step,
+            grid=np.exp(np.multiply.outer(step * np.arange(_BATCH + 1), lam.astype(np.complex128))) if nf
+            else np.zeros((0, 0), dtype=np.complex128),
             vel_modal=vec[nf:, :], pos_modal=vec[:nf, :],
             q_vel_modal=(vec[nf:, :].T @ c_ff @ vec[nf:, :]).astype(np.complex128), c_ff=c_ff)
         self._modes[free_mask] = mode
@@ -290,27 +305,67 @@ class EventSolver:
             if tau > horizon:
                 return None
             return tau, self._at_zero(g(tau), a1, tol)
-        start = 0.0
+        # Each g_i is bounded below by its affine part less the modes' amplitudes, so a row
+        # cannot reach zero before that bound does: it is sampled only from then on, and
+        # stretches with no such row are skipped. On the paper scene most rows stay far
+        # from zero for most of a segment (a ramping force well inside its cone, a slipping
+        # end well above zero velocity), which is where the sweep spent its time.
+        t_safe = self._safe_times(a0, a1, z, lam, tol, horizon)
+        # Bounds of |g''| and |g''''| on [0, horizon], for ruling out dips between samples.
+        growth = np.exp(np.clip(lam.real, 0.0, None) * horizon)
+        abs_z = np.abs(z)
+        m2 = abs_z @ (np.abs(lam) ** 2 * growth)
+        m4 = abs_z @ (np.abs(lam) ** 4 * growth)
+        start = float(np.min(t_safe))
+        batch = _BATCH_FIRST
         while start < horizon:
-            count = min(_BATCH, math.ceil((horizon - start) / step))
+            count = min(batch, math.ceil((horizon - start) / step))
+            batch = min(2 * batch, _BATCH)
             taus = np.asarray(start + step * np.arange(count + 1), dtype=np.float64)
             taus[-1] = min(taus[-1], horizon)
-            e = np.exp(np.multiply.outer(taus, lam))
+            active = np.flatnonzero(t_safe <= taus[-1])
+            if active.size == 0:
+                start = float(np.min(t_safe))
+                continue
+            n_a = active.size
+            # The batch's start folded into the coefficients: z exp(lam (start + k step)) =
+            # (z exp(lam start)) grid_k. The last sample may be cut short at the horizon.
+            za = zboth[np.concatenate([active, n_g + active])] * np.exp(lam * start)[None, :]
+            e = seg.mode.grid[: count + 1]
+            if taus[-1] != start + step * count:
+                e = e.copy()
+                e[-1] = np.exp(lam * (taus[-1] - start))
             # einsum, not @: multithreaded BLAS on these small products costs more than it gains
             # (measured 4x slower process time on 2 cores).
-            both = np.einsum("jk,ik->ji", e, zboth).real
-            gv = a0[None, :] + np.multiply.outer(taus, a1) + both[:, :n_g]
-            dv = a1[None, :] + both[:, n_g:]
+            both = np.einsum("jk,ik->ji", e, za).real
+            gv = a0[active][None, :] + np.multiply.outer(taus, a1[active]) + both[:, :n_a]
+            dv = a1[active][None, :] + both[:, n_a:]
             self.stats.samples += count
-            hit = self._first_hit(taus, gv, dv, armed, tol, z, zl, a0, a1, lam)
+            hit = self._first_hit(taus, gv, dv, armed[active], tol[active], z[active], zl[active],
+                                  a0[active], a1[active], lam, m2[active], m4[active])
             if hit is not None:
                 return hit, self._at_zero(g(hit), self._slope(hit, a1, zl, lam), tol)
             # Functions that have left the neighbourhood of zero are watched from now on.
-            armed = armed | np.any(gv > tol[None, :], axis=0)
+            armed[active] |= np.any(gv > tol[active][None, :], axis=0)
             start = float(taus[-1])
             if taus[-1] >= horizon:
                 break
         return None
+
+    @staticmethod
+    def _safe_times(a0: FloatArray, a1: FloatArray, z: ComplexArray, lam: ComplexArray,  # noqa: PLR0917
+                    tol: FloatArray, horizon: float) -> FloatArray:
+        """For each row, a time before which it provably stays above ``tol`` (inf: never below).
+
+        g(tau) >= a0 + a1 tau - sum_k |z_k| max(1, exp(Re(lam_k) horizon)) on [0, horizon]; the
+        row is safe until that affine bound reaches tol. Rows starting near zero get 0.
+        """
+        growth = np.exp(np.clip(lam.real, 0.0, None) * horizon)
+        amp = np.abs(z) @ growth
+        margin = a0 - amp - tol
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ramp = np.where(a1 < 0.0, margin / -a1, np.inf)
+        return np.asarray(np.where(margin <= 0.0, 0.0, ramp), dtype=np.float64)
 
     @staticmethod
     def _slope(tau: float, a1: FloatArray, zl: ComplexArray, lam: ComplexArray) -> FloatArray:
@@ -323,7 +378,7 @@ class EventSolver:
     def _first_hit(  # noqa: PLR0917 (private hot path: the scan's arrays, positionally)
             self, taus: FloatArray, gv: FloatArray, dv: FloatArray, armed: NDArray[np.bool_],
             tol: FloatArray, z: ComplexArray, zl: ComplexArray, a0: FloatArray,
-            a1: FloatArray, lam: ComplexArray) -> float | None:
+            a1: FloatArray, lam: ComplexArray, m2: FloatArray, m4: FloatArray) -> float | None:
         # Arming propagates within the batch: a function counts from the first sample above tol.
         above = gv > tol[None, :]
         armed_at = np.logical_or.accumulate(above, axis=0) | armed[None, :]
@@ -335,16 +390,19 @@ class EventSolver:
         # they are caught as events too (counted), so nothing passes a constraint silently.
         bad = ~ok & (right < -tol[None, :])
         if np.any(dip):
-            # Most dips are the bottoms of vibrations far above zero: a cubic Hermite fit through
-            # both samples, less its error bound (max |g''''| h^4 / 384), rules them out cheaply.
+            # Most dips are the bottoms of vibrations far above zero. First a Taylor bound from
+            # the left sample, g >= g0 + g0' h - max|g''| h^2 / 2 over the interval (one
+            # multiply-add), then for what is left a cubic Hermite fit through both samples,
+            # less its error bound (max |g''''| h^4 / 384).
+            h_all = taus[1:] - taus[:-1]
+            floor = gv[:-1] + dv[:-1] * h_all[:, None] - 0.5 * m2[None, :] * (h_all**2)[:, None]
+            dip &= floor <= tol[None, :]
+        if np.any(dip):
             jj, ii = np.nonzero(dip)
             h = taus[jj + 1] - taus[jj]
-            u = np.linspace(0.0, 1.0, 9)[:, None]
-            h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
-            h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
-            herm = (h00 * gv[jj, ii] + h10 * h * dv[jj, ii] + h01 * gv[jj + 1, ii]
-                    + h11 * h * dv[jj + 1, ii])
-            bound = np.sum(np.abs(z) * np.abs(lam) ** 4, axis=1)[ii] * h**4 / 384.0
+            herm = (_H00 * gv[jj, ii] + _H10 * h * dv[jj, ii] + _H01 * gv[jj + 1, ii]
+                    + _H11 * h * dv[jj + 1, ii])
+            bound = m4[ii] * h**4 / 384.0
             keep = herm.min(axis=0) - bound <= tol[ii]
             dip = np.zeros_like(dip)
             dip[jj[keep], ii[keep]] = True
@@ -682,6 +740,10 @@ def _find_root(z: ComplexArray, zl: ComplexArray, a0: float, a1: float,  # noqa:
         if hi - lo < _TIME_TOL:
             break
         step = tau - val / der if der != 0.0 else 0.5 * (lo + hi)
+        if abs(step - tau) < 0.5 * _TIME_TOL:
+            # Newton has converged from one side, which never moves the other end of the
+            # bracket: step just past the root so the next value closes it.
+            step += math.copysign(0.5 * _TIME_TOL, step - tau)
         tau = step if lo < step < hi else 0.5 * (lo + hi)
     # The end of the bracket at which the constraint has just been reached (g <= 0).
     return hi
