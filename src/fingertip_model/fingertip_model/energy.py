@@ -46,9 +46,33 @@ class EnergyBalance:
 
 
 
+# Elements per block of rows in stored_energy: its (rows, n) temporaries stay a few MiB
+# whatever the record's size (a 0.2 s record of n = 20001 ends at 1 ms is 32 MB per array).
+_ENERGY_BLOCK = 1 << 16
+
+
 def stored_energy(chain: Chain, base_position: FloatArray, position: FloatArray,
                   velocity: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """(elastic, kinetic) for arrays over time: base_position (m,), position/velocity (m, n)."""
+    """(elastic, kinetic) for arrays over time: base_position (m,), position/velocity (m, n).
+
+    Summed over blocks of rows; each row depends on that row only, so the blocks give bitwise
+    the values of one pass.
+    """
+    m = position.shape[0]
+    block = max(1, _ENERGY_BLOCK // max(chain.n, 1))
+    if m <= block:
+        return _stored_energy_rows(chain, base_position, position, velocity)
+    elastic = np.empty(m)
+    kinetic = np.empty(m)
+    for a in range(0, m, block):
+        rows = slice(a, min(a + block, m))
+        elastic[rows], kinetic[rows] = _stored_energy_rows(chain, base_position[rows], position[rows],
+                                                           velocity[rows])
+    return elastic, kinetic
+
+
+def _stored_energy_rows(chain: Chain, base_position: FloatArray, position: FloatArray,
+                        velocity: FloatArray) -> tuple[FloatArray, FloatArray]:
     s = base_position[:, None]
     elastic = 0.5 * np.sum(chain.bending_stiffness * (s - position) ** 2, axis=1)
     if chain.n > 1:

@@ -25,8 +25,15 @@ variable it is a box LCP with the P-matrix A^-1, so block principal pivoting wit
 Judice-Pires safeguard (fall back to single least-index pivots, which terminate finitely
 for P-matrices, when the number of violations stops falling) finds it *exactly*, not to a
 tolerance: the result is the solution of the linear system for the final stick/slip
-partition, which is checked for consistency. Each pivot costs one O(n) Thomas solve; warm
-started from the previous step's partition it usually takes 1-2 solves.
+partition, which is checked for consistency. Warm started from the previous step's partition
+a step usually takes 1-2 solves.
+
+Cost: A is constant for a fixed dt, so it is formed once, and the Thomas factors of the current
+partition are kept between steps; the common step, which keeps its partition, is then four
+O(n) loops without a division (b fused with the forward sweep, the back sweep, the check of
+the friction law, the state and energy update). A sticking end splits the chain into
+independent segments, so a pivot refactors and re-solves only the segments it touches: the
+result is bitwise that of a full re-solve, at O(segment) cost.
 
 With ``mu_s > mu_k`` an end that was sticking gets the limit ``mu_s F_n`` for the step in
 which it breaks loose, an end that was slipping gets ``mu_k F_n``; if a slipping end stops or
@@ -46,13 +53,14 @@ comparison.
 from __future__ import annotations
 
 import math
-from typing import Any, Final, Literal, Protocol
+from typing import Any, Final, Literal, NamedTuple, Protocol
 
 import numpy as np
 import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
 Backend = Literal["numba", "python"]
 
 # Return codes of the kernel (beyond the non-negative pivot count).
@@ -82,252 +90,433 @@ class ChainLike(Protocol):
     def mu_k(self) -> float: ...
 
 
-def _thomas(work: FloatArray, state: IntArray) -> None:
-    """Solve A w = rhs (rows of ``work``) with the rows of sticking ends (state 0) fixed at 0.
-
-    ``work[3]`` is A's diagonal, ``work[4]`` its off-diagonal (``off[i]`` couples i and i+1),
-    ``work[5]`` the right-hand side, the solution goes to ``work[1]``, ``work[6:8]`` is scratch.
-    A sticking end's row becomes the identity and its couplings are dropped, which leaves the
-    principal sub-matrix of the slipping ends (SPD, so no pivoting is needed).
-    """
-    out = work[1]
-    diag = work[3]
-    off = work[4]
-    rhs = work[5]
-    cp = work[6]
-    dp = work[7]
-    n = diag.shape[0]
-    for i in range(n):
-        if state[i] == 0:
-            cp[i] = 0.0
-            dp[i] = 0.0
-            continue
-        a = off[i - 1] if (i > 0 and state[i - 1] != 0) else 0.0
-        c = off[i] if (i < n - 1 and state[i + 1] != 0) else 0.0
-        if a != 0.0:
-            den = diag[i] - a * cp[i - 1]
-            cp[i] = c / den
-            dp[i] = (rhs[i] - a * dp[i - 1]) / den
-        else:
-            cp[i] = c / diag[i]
-            dp[i] = rhs[i] / diag[i]
-    out[n - 1] = dp[n - 1]
-    for i in range(n - 2, -1, -1):
-        out[i] = dp[i] - cp[i] * out[i + 1]
-
-
 # Rows of the packed arrays the kernel works on (few arguments keep numba's dispatch cheap).
+# The kernel indexes them as 2-D arrays (``x[_X_U, i]``) rather than through row views: in
+# numba every view takes and drops a reference, a fixed cost per step that dominated small
+# chains.
+# x: the state the caller sees.
 _X_U, _X_V, _X_F, _X_FIRST = 0, 1, 2, 3
-_P_M, _P_KB, _P_CB, _P_CL, _P_LS, _P_LK = 0, 1, 2, 3, 4, 5
+# par: the chain, plus what is constant for a fixed dt and theta (A's diagonal and
+# off-diagonal, the friction impulse limits dt mu F_n), computed once at construction.
+_P_M, _P_KB, _P_CB, _P_CL, _P_LS, _P_LK, _P_DIAG, _P_OFF, _P_RS, _P_RK = range(10)
+# ... and the products the step used to form per row: (1 - theta) c_l, dt c_b, dt c_l (the
+# kernel's expressions multiply left to right, so these leave every result bitwise the same).
+_P_CLV, _P_DTCB, _P_DTCL = 10, 11, 12
+_N_PAR = 13
+# state (int64): the partition (-1/+1 slipping towards -x/+x, 0 sticking); the partition at
+# the start of the step and the mu_s promotion flag (valid for rows in the touched list);
+# stamps (mark: rows flipped or promoted in the current batch; touch: rows flipped in this
+# step); the violation flags, the violation list, the touched list and the segments re-solved.
+_I_ST, _I_PREV, _I_PROM, _I_MARK, _I_TOUCH, _I_VIOL, _I_VLIST, _I_TLIST, _I_LO, _I_HI = range(10)
+_N_STATE = 10
+# isc (int64 scalars): pivot-batch stamp, step stamp, ends that have not slipped yet.
+_K_BATCH, _K_STEP, _K_UNSLIPPED = 0, 1, 2
+_N_ISC = 3
 _S_KS, _S_DT, _S_TH, _S_S0, _S_S1, _S_SD0, _S_SD1, _S_T1, _S_GROSS = range(9)
 # Accumulated energy [J]: work of the base, friction and damping dissipation.
 _S_WORK, _S_DFRIC, _S_DDAMP = 9, 10, 11
 _N_SCALARS = 12
+# work: b, the solution w (the forward sweep's dp first), the impulse limits rho of this step,
+# the impulse b - A w, and the Thomas factors of the current partition: g = 1 / pivot,
+# e = (lower coupling) * g, cp = (upper coupling) * g, all zero on sticking rows.
+_W_B, _W_W, _W_RHO, _W_IMP, _W_G, _W_E, _W_CP = range(7)
+_N_WORK = 7
 
 
-def _step_kernel(
-    x: FloatArray, state: IntArray, par: FloatArray, sc: FloatArray, work: FloatArray,
-) -> int:
-    """Advance one step in place; return the number of linear solves, or -1 if pivoting failed.
+def _violates(st: int, impulse: float, rho: float, w: float, diag: float, tol: float) -> int:  # noqa: PLR0917
+    """1 where the friction law fails: a stuck end (st = 0) needs more impulse than its limit
+    rho, or a slipping end moves against its slip direction st; 0 otherwise. Scalars only, so
+    numba inlines it with no reference counting."""
+    if st == 0:
+        return 1 if abs(impulse) - rho > tol else 0
+    return 1 if st * w * diag < -tol else 0
 
-    ``x`` rows: displacement, velocity, mean friction over the step, first-slip time.
-    ``state`` rows: partition (-1/+1 slipping towards -x/+x, 0 sticking; on entry the
-    previous step's, used as warm start and to pick mu_s or mu_k), then two scratch rows.
-    ``par`` rows: mass, k_b, c_b, link damping (padded to n), mu_s F_n, mu_k F_n.
-    ``sc``: k_s, dt, theta, s(t), s(t + dt), s'(t), s'(t + dt), t + dt, gross-slip time, then
-    the accumulated work of the base, friction and damping dissipation. These use the
-    theta-point state, so the discrete balance closes to round-off for theta = 1/2 and the
-    residual measures the scheme's numerical dissipation for theta > 1/2.
-    ``work``: scratch of shape (9, n).
+
+def _solve_segment(j: int, state: IntArray, stamp: int, par: FloatArray,
+                   work: FloatArray) -> tuple[int, int]:
+    """Refactor and re-solve the segment around row j; return its first and last row.
+
+    Sticking ends decouple the chain: rows between two *anchors* (ends sticking now that were
+    not flipped or promoted in this batch: ``|mark| != stamp``) depend on nothing outside, and
+    the factors and solution everywhere else are still those of the current partition. So a
+    pivot costs O(segment), not O(n), and gives bitwise what a full re-solve would. Pending
+    rows met on the way are marked covered (``-stamp``) so that their own call is skipped.
     """
-    n = x.shape[1]
-    u = x[_X_U]
-    v = x[_X_V]
-    friction = x[_X_F]
-    first_slip = x[_X_FIRST]
-    st_now = state[0]
-    prev = state[1]
-    promoted = state[2]
-    mass = par[_P_M]
-    kb = par[_P_KB]
-    cb = par[_P_CB]
-    cl = par[_P_CL]
-    lim_s = par[_P_LS]
-    lim_k = par[_P_LK]
-    ks = sc[_S_KS]
-    dt = sc[_S_DT]
-    theta = sc[_S_TH]
-    b = work[0]
-    w = work[1]
-    rho = work[2]
-    diag = work[3]
-    off = work[4]
-    rhs = work[5]
-    cp = work[6]
-    imp = work[8]
-    th_dt = theta * dt
-    th2_dt2 = th_dt * th_dt
-    s_th = theta * sc[_S_S1] + (1.0 - theta) * sc[_S_S0]
-    sd_th = theta * sc[_S_SD1] + (1.0 - theta) * sc[_S_SD0]
-    # b = M V + dt [ -K (u + theta (1 - theta) dt V) + K_b s_th - (1 - theta) C V + c_b sd_th ]
-    c_u = theta * (1.0 - theta) * dt
-    c_v = 1.0 - theta
-    for i in range(n):
-        ui = u[i] + c_u * v[i]
-        fi = kb[i] * (s_th - ui) + cb[i] * (sd_th - c_v * v[i])
-        ci = cb[i] + 0.0
-        ki = kb[i]
-        if i > 0:
-            fi += ks * ((u[i - 1] + c_u * v[i - 1]) - ui) + cl[i - 1] * c_v * (v[i - 1] - v[i])
-            ci += cl[i - 1]
-            ki += ks
-        if i < n - 1:
-            fi += ks * ((u[i + 1] + c_u * v[i + 1]) - ui) + cl[i] * c_v * (v[i + 1] - v[i])
-            ci += cl[i]
-            ki += ks
-        b[i] = mass[i] * v[i] + dt * fi
-        diag[i] = mass[i] + th_dt * ci + th2_dt2 * ki
-        if i < n - 1:
-            off[i] = -(th_dt * cl[i] + th2_dt2 * ks)
-        prev[i] = st_now[i]
-        promoted[i] = 0
-        rho[i] = dt * (lim_s[i] if st_now[i] == 0 else lim_k[i])
-    bmax = 0.0
-    rmax = 0.0
-    for i in range(n):
-        bmax = max(bmax, abs(b[i]))
-        rmax = max(rmax, rho[i])
-    # Violations below this impulse are round-off: the partition is then consistent.
-    tol = 1e-12 * (bmax + rmax) + 1e-300
-    solves = 0
-    max_solves = _MAX_PIVOTS_FACTOR * n + 16
+    n = state.shape[1]
+    lo = j
+    while lo > 0 and (state[_I_ST, lo - 1] != 0 or abs(state[_I_MARK, lo - 1]) == stamp):
+        lo -= 1
+    # Forward: factor (the Thomas recurrence on the slipping rows) and eliminate, up to the
+    # next anchor.
+    i = lo
+    dp = 0.0
+    cp_prev = 0.0
     while True:
-        best = n + 1
-        fails = 0
-        while True:
-            for i in range(n):
-                rhs[i] = b[i] - rho[i] * st_now[i]
-            _thomas(work, st_now)
-            solves += 1
-            # Impulse each end needs: b - A w (equal to rho * sign for slipping ends).
-            nviol = 0
-            first = -1
-            for i in range(n):
-                aw = diag[i] * w[i]
-                if i > 0:
-                    aw += off[i - 1] * w[i - 1]
-                if i < n - 1:
-                    aw += off[i] * w[i + 1]
-                imp[i] = b[i] - aw
-                st = st_now[i]
-                viol = (abs(imp[i]) - rho[i] > tol) if st == 0 else (st * w[i] * diag[i] < -tol)
-                if viol:
-                    nviol += 1
-                    if first < 0:
-                        first = i
-            if nviol == 0:
-                break
-            if solves >= max_solves:
-                return -1
-            # Block pivots while the number of violations falls, then single least-index
-            # pivots (Judice-Pires), which cannot cycle for a P-matrix.
-            if nviol < best:
-                best = nviol
-                fails = 0
-            else:
-                fails += 1
-            single = fails > 3
-            for i in range(n):
-                if single and i != first:
-                    continue
-                st = st_now[i]
-                if st == 0:
-                    if imp[i] - rho[i] > tol:
-                        st_now[i] = 1
-                    elif -imp[i] - rho[i] > tol:
-                        st_now[i] = -1
-                elif st * w[i] * diag[i] < -tol:
-                    st_now[i] = 0
-        # Static friction for slipping ends that stopped or reversed within the step.
-        again = False
-        for i in range(n):
-            if prev[i] != 0 and promoted[i] == 0 and st_now[i] != prev[i] and lim_s[i] > lim_k[i]:
-                promoted[i] = 1
-                rho[i] = dt * lim_s[i]
-                again = True
-        if not again:
+        if state[_I_MARK, i] == stamp:
+            state[_I_MARK, i] = -stamp
+        si = state[_I_ST, i]
+        if si == 0:
+            gi = 0.0
+            ei = 0.0
+            ci = 0.0
+            dp = 0.0
+        else:
+            a = par[_P_OFF, i - 1] if (i > 0 and state[_I_ST, i - 1] != 0) else 0.0
+            c = par[_P_OFF, i] if (i < n - 1 and state[_I_ST, i + 1] != 0) else 0.0
+            den = par[_P_DIAG, i] - a * cp_prev if a != 0.0 else par[_P_DIAG, i]
+            gi = 1.0 / den
+            ei = a * gi
+            ci = c * gi
+            dp = (work[_W_B, i] - work[_W_RHO, i] * si) * gi - ei * dp
+        work[_W_G, i] = gi
+        work[_W_E, i] = ei
+        work[_W_CP, i] = ci
+        work[_W_W, i] = dp
+        cp_prev = ci
+        if i == n - 1 or (state[_I_ST, i + 1] == 0 and abs(state[_I_MARK, i + 1]) != stamp):
             break
-    t1 = sc[_S_T1]
-    ds = sc[_S_S1] - sc[_S_S0]
-    d_work = 0.0
-    dfric = 0.0
-    ddamp = 0.0
-    all_slipped = True
+        i += 1
+    hi = i
+    w_next = 0.0
+    for k in range(hi, lo - 1, -1):
+        wk = 0.0 if state[_I_ST, k] == 0 else work[_W_W, k] - work[_W_CP, k] * w_next
+        work[_W_W, k] = wk
+        w_next = wk
+    return lo, hi
+
+
+def _resolve_pending(  # noqa: PLR0917 - numba helper on the packed rows
+    count: int, state: IntArray, stamp: int, par: FloatArray, work: FloatArray, tol: float,
+    nviol: int, nlist: int,
+) -> tuple[int, int]:
+    """Re-solve the segments around the rows ``vlist[:count]`` (marked ``stamp``), re-check them.
+
+    Returns the new (number of violations, length of the violation list). The checks come
+    after every segment is solved, because an anchor between two segments sees both; they
+    append to the list at ``nlist``, which may overwrite the batch only after it was read.
+    """
+    n = state.shape[1]
+    nseg = 0
+    for q in range(count):
+        j = state[_I_VLIST, q]
+        if state[_I_MARK, j] != stamp:  # covered by an earlier segment of this batch
+            continue
+        lo, hi = _solve_segment(j, state, stamp, par, work)
+        state[_I_LO, nseg] = lo
+        state[_I_HI, nseg] = hi
+        nseg += 1
+    for q in range(nseg):
+        for i in range(max(state[_I_LO, q] - 1, 0), min(state[_I_HI, q] + 1, n - 1) + 1):
+            # The impulse b - A w and the friction law, as in the step's back sweep.
+            wi = work[_W_W, i]
+            aw = par[_P_DIAG, i] * wi
+            if i > 0:
+                aw += par[_P_OFF, i - 1] * work[_W_W, i - 1]
+            if i < n - 1:
+                aw += par[_P_OFF, i] * work[_W_W, i + 1]
+            r = work[_W_B, i] - aw
+            work[_W_IMP, i] = r
+            new = _violates(state[_I_ST, i], r, work[_W_RHO, i], wi, par[_P_DIAG, i], tol)
+            old = state[_I_VIOL, i]
+            if new != old:
+                nviol += new - old
+                state[_I_VIOL, i] = new
+                if new:
+                    state[_I_VLIST, nlist] = i
+                    nlist += 1
+    # Drop rows that no longer violate (the list may hold them from before this batch).
+    kept = 0
+    for q in range(nlist):
+        i = state[_I_VLIST, q]
+        if state[_I_VIOL, i]:
+            state[_I_VLIST, kept] = i
+            kept += 1
+    return nviol, kept
+
+
+def _record(  # noqa: PLR0917 - numba helper on the packed rows
+    j: int, x: FloatArray, state: IntArray, sc: FloatArray, position: FloatArray,
+    velocity: FloatArray, friction: FloatArray, stuck: BoolArray, flows: FloatArray,
+) -> None:
+    """Write the current state into row j of the caller's record arrays."""
+    for i in range(x.shape[1]):
+        position[j, i] = x[_X_U, i]
+        velocity[j, i] = x[_X_V, i]
+        friction[j, i] = x[_X_F, i]
+        stuck[j, i] = state[_I_ST, i] == 0
+    flows[j, 0] = sc[_S_WORK]
+    flows[j, 1] = sc[_S_DFRIC]
+    flows[j, 2] = sc[_S_DDAMP]
+
+
+def _back_and_check(state: IntArray, par: FloatArray, work: FloatArray, tol: float) -> int:
+    """Back sweep of the cached factorisation, then every row's impulse and friction-law check.
+
+    Sets the violation flags of all rows, lists the violating rows in ``state[_I_VLIST]`` and
+    returns how many there are. The back sweep is a recurrence only through slipping rows;
+    the check is a loop of its own (fused into the sweep it ran slower). A function of its
+    own too: written out in the step loop with everything else, the two loops compiled to
+    slower code (measured: 18 -> 14 ns per end and step at n = 10001), which outweighs the
+    ~20 ns a call costs per step.
+    """
+    n = state.shape[1]
+    w1 = 0.0  # w_{i+1}
+    for i in range(n - 1, -1, -1):
+        wi = 0.0
+        if state[_I_ST, i] != 0:
+            wi = work[_W_W, i] - work[_W_CP, i] * w1
+        work[_W_W, i] = wi
+        w1 = wi
+    nlist = 0
+    w_prev = 0.0  # w_{i-1}
+    wi = work[_W_W, 0]
     for i in range(n):
-        if st_now[i] == 0:
-            w[i] = 0.0
-        elif math.isnan(first_slip[i]):
-            first_slip[i] = t1
-        if math.isnan(first_slip[i]):
-            all_slipped = False
-        # Reuse rhs/cp as the theta-point velocity and displacement.
-        rhs[i] = (1.0 - theta) * v[i] + theta * w[i]
-        cp[i] = u[i] + theta * dt * rhs[i]
-    for i in range(n):
-        vth = rhs[i]
-        rel = sd_th - vth
-        d_work += ds * kb[i] * (s_th - cp[i]) + dt * cb[i] * rel * sd_th
-        ddamp += dt * cb[i] * rel * rel
+        aw = par[_P_DIAG, i] * wi
+        w_next = 0.0
+        if i > 0:
+            aw += par[_P_OFF, i - 1] * w_prev
         if i < n - 1:
-            dv = rhs[i + 1] - vth
-            ddamp += dt * cl[i] * dv * dv
-        dfric += imp[i] * vth
-        u[i] += dt * vth
-        v[i] = w[i]
-        friction[i] = imp[i] / dt
-    sc[_S_WORK] += d_work
-    sc[_S_DFRIC] += dfric
-    sc[_S_DDAMP] += ddamp
-    if all_slipped and math.isnan(sc[_S_GROSS]):
-        # t_A as result.gross_slip_time defines it: the last end's first slip.
-        sc[_S_GROSS] = t1
-    return solves
+            w_next = work[_W_W, i + 1]
+            aw += par[_P_OFF, i] * w_next
+        r = work[_W_B, i] - aw
+        work[_W_IMP, i] = r
+        flag = _violates(state[_I_ST, i], r, work[_W_RHO, i], wi, par[_P_DIAG, i], tol)
+        state[_I_VIOL, i] = flag
+        if flag:
+            state[_I_VLIST, nlist] = i
+            nlist += 1
+        w_prev = wi
+        wi = w_next
+    return nlist
 
 
 def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays positionally
     x: FloatArray, state: IntArray, par: FloatArray, sc: FloatArray, work: FloatArray,
-    drive: FloatArray, t_start: float, stride: int, rec: FloatArray, rec_e: FloatArray,
+    isc: IntArray, drive: FloatArray, t0: float, steps_done: int, stride: int,
+    position: FloatArray, velocity: FloatArray, friction: FloatArray, stuck: BoolArray,
+    flows: FloatArray,
 ) -> int:
-    """Many steps in one call: ``drive`` rows are s and s' at the ends of the steps.
+    """Take one step per column of ``drive`` (s and s' at the ends of the steps) in place.
 
-    Records every ``stride``-th step into ``rec`` (samples, 4, n: displacement, velocity,
-    friction, 1.0 where stuck) and ``rec_e`` (samples, 3: the energy flows). Returns the total
-    number of linear solves, or -(1 + steps done) if a step failed.
+    Returns the total number of linear solves, or -(1 + steps done) if pivoting failed.
+
+    ``x`` rows: displacement, velocity, mean friction over the step, first-slip time.
+    ``state``, ``par``, ``work``, ``isc``: see the row constants above; on entry
+    ``state[_I_ST]`` is the previous step's partition (the warm start, which also picks mu_s
+    or mu_k) and ``work``'s factors are that partition's.
+    ``sc``: k_s, dt, theta, s(t), s(t + dt), s'(t), s'(t + dt), t + dt, gross-slip time, then
+    the accumulated work of the base, friction and damping dissipation. These use the
+    theta-point state, so the discrete balance closes to round-off for theta = 1/2 and the
+    residual measures the scheme's numerical dissipation for theta > 1/2.
+    Record arrays (the caller's final arrays, nothing is copied afterwards): row 0 gets the
+    state on entry, row j >= 1 the state after step ``j * stride`` and the last row the state
+    after the last step, as far as they have rows (``OnlineStepper.step`` passes none).
+
+    The common step keeps its partition: one loop builds b and runs the forward sweep with the
+    cached factors (no division), ``_back_and_check`` runs the back sweep and checks the
+    friction law, one loop updates the state and the energy flows. Pivots re-solve only the
+    segments they touch (``_resolve_pending``).
+    The rest of the step is written out inside the loop rather than called: a numba call
+    takes and drops a reference to every array argument, a fixed cost per step that
+    dominated small chains.
     """
-    n_steps = drive.shape[1]
     n = x.shape[1]
-    dt = sc[_S_DT]
+    n_rec = position.shape[0]
+    if n_rec > 0:
+        _record(0, x, state, sc, position, velocity, friction, stuck, flows)
     total = 0
-    j = 0
-    for k in range(n_steps):
+    j = 1
+    last = drive.shape[1] - 1
+    to_record = stride
+    for step in range(drive.shape[1]):
         sc[_S_S0] = sc[_S_S1]
         sc[_S_SD0] = sc[_S_SD1]
-        sc[_S_S1] = drive[0, k]
-        sc[_S_SD1] = drive[1, k]
-        sc[_S_T1] = t_start + (k + 1) * dt
-        solves = _step_kernel(x, state, par, sc, work)
-        if solves < 0:
-            return -(1 + k)
+        sc[_S_S1] = drive[0, step]
+        sc[_S_SD1] = drive[1, step]
+        # t0 + (steps so far) dt, the same float whether the steps come one or many per call.
+        sc[_S_T1] = t0 + (steps_done + step + 1) * sc[_S_DT]
+        ks = sc[_S_KS]
+        dt = sc[_S_DT]
+        theta = sc[_S_TH]
+        s_th = theta * sc[_S_S1] + (1.0 - theta) * sc[_S_S0]
+        sd_th = theta * sc[_S_SD1] + (1.0 - theta) * sc[_S_SD0]
+        # b = M V + dt [ -K (u + theta (1 - theta) dt V) + K_b s_th - (1 - theta) C V + c_b sd_th ],
+        # fused with the forward sweep of the cached factorisation (dp goes to w). Each end's
+        # u + theta (1 - theta) dt V is formed once and carried to its neighbour, and so is
+        # each link's force: the left link's term of end i + 1 is exactly minus the right
+        # link's term of end i (negation commutes with IEEE rounding), so it is formed once.
+        # For theta = 1 (backward Euler, the default) the terms in (1 - theta) vanish: ``full``
+        # false skips them (adding an exact zero changes no value but the sign of a zero).
+        full = theta != 1.0
+        c_u = theta * (1.0 - theta) * dt
+        c_v = 1.0 - theta
+        bmax = 0.0
+        rmax = 0.0
+        dp = 0.0
+        link = 0.0
+        uth = x[_X_U, 0]
+        if full:
+            uth += c_u * x[_X_V, 0]
+        for i in range(n):
+            vi = x[_X_V, i]
+            sdr = sd_th - c_v * vi if full else sd_th
+            fi = par[_P_KB, i] * (s_th - uth) + par[_P_CB, i] * sdr
+            if i > 0:
+                fi -= link
+            uth_next = 0.0
+            if i < n - 1:
+                uth_next = x[_X_U, i + 1]
+                if full:
+                    uth_next += c_u * x[_X_V, i + 1]
+                link = ks * (uth_next - uth)
+                if full:
+                    link += par[_P_CLV, i] * (x[_X_V, i + 1] - vi)
+                fi += link
+            bi = par[_P_M, i] * vi + dt * fi
+            work[_W_B, i] = bi
+            si = state[_I_ST, i]
+            if si == 0:
+                ri = par[_P_RS, i]
+                dp = 0.0
+            else:
+                ri = par[_P_RK, i]
+                dp = (bi - ri * si) * work[_W_G, i] - work[_W_E, i] * dp
+            work[_W_RHO, i] = ri
+            work[_W_W, i] = dp
+            bmax = max(bmax, abs(bi))
+            rmax = max(rmax, ri)
+            uth = uth_next
+        # Violations below this impulse are round-off: the partition is then consistent.
+        tol = 1e-12 * (bmax + rmax) + 1e-300
+        nlist = _back_and_check(state, par, work, tol)
+        nviol = nlist
+        solves = 1
+        max_solves = _MAX_PIVOTS_FACTOR * n + 16
+        isc[_K_STEP] += 1
+        step_stamp = isc[_K_STEP]
+        ntouch = 0
+        while True:
+            best = n + 1
+            fails = 0
+            while nviol > 0:
+                if solves >= max_solves:
+                    return -(1 + step)
+                # Block pivots while the number of violations falls, then single least-index
+                # pivots (Judice-Pires), which cannot cycle for a P-matrix.
+                if nviol < best:
+                    best = nviol
+                    fails = 0
+                else:
+                    fails += 1
+                isc[_K_BATCH] += 1
+                stamp = isc[_K_BATCH]
+                nflip = nlist
+                if fails > 3:
+                    # The least-index violation goes to the front (a swap keeps the list whole).
+                    q_first = 0
+                    for q in range(1, nlist):
+                        if state[_I_VLIST, q] < state[_I_VLIST, q_first]:
+                            q_first = q
+                    first = state[_I_VLIST, q_first]
+                    state[_I_VLIST, q_first] = state[_I_VLIST, 0]
+                    state[_I_VLIST, 0] = first
+                    nflip = 1
+                # Flip the pivots, vlist[:nflip]; the first flip of a row in this step records its
+                # partition at the start of the step, for the mu_s rule below.
+                for q in range(nflip):
+                    i = state[_I_VLIST, q]
+                    if state[_I_TOUCH, i] != step_stamp:
+                        state[_I_TOUCH, i] = step_stamp
+                        state[_I_PREV, i] = state[_I_ST, i]
+                        state[_I_PROM, i] = 0
+                        state[_I_TLIST, ntouch] = i
+                        ntouch += 1
+                    if state[_I_ST, i] == 0:
+                        state[_I_ST, i] = 1 if work[_W_IMP, i] - work[_W_RHO, i] > tol else -1
+                    else:
+                        state[_I_ST, i] = 0
+                    state[_I_MARK, i] = stamp
+                nviol, nlist = _resolve_pending(nflip, state, stamp, par, work, tol, nviol, nlist)
+                solves += 1
+            # Static friction for slipping ends that stopped or reversed within the step: only
+            # ends flipped in this step can qualify.
+            isc[_K_BATCH] += 1
+            stamp = isc[_K_BATCH]
+            npro = 0
+            for q in range(ntouch):
+                i = state[_I_TLIST, q]
+                p = state[_I_PREV, i]
+                if (p != 0 and state[_I_PROM, i] == 0 and state[_I_ST, i] != p
+                        and par[_P_LS, i] > par[_P_LK, i]):
+                    state[_I_PROM, i] = 1
+                    work[_W_RHO, i] = par[_P_RS, i]
+                    state[_I_MARK, i] = stamp
+                    state[_I_VLIST, npro] = i
+                    npro += 1
+            if npro == 0:
+                break
+            # No violation is left (nviol == 0): vlist holds just the promoted rows (the batch),
+            # and the re-check starts a new list (empty) over them once they have been read.
+            nviol, nlist = _resolve_pending(npro, state, stamp, par, work, tol, 0, 0)
+            solves += 1
+        # The state update and the energy flows in one pass. The theta-point velocity of the next
+        # end is formed once and carried (the link damping needs both ends').
+        t1 = sc[_S_T1]
+        ds = sc[_S_S1] - sc[_S_S0]
+        inv_dt = 1.0 / dt
+        th_dt = theta * dt
+        d_work = 0.0
+        dfric = 0.0
+        ddamp = 0.0
+        ddamp_links = 0.0  # its own sum: one dependent add per row and sum, not two
+        unslipped = isc[_K_UNSLIPPED]
+        vth = (1.0 - theta) * x[_X_V, 0] + theta * work[_W_W, 0] if full else work[_W_W, 0]
+        for i in range(n):
+            vth_next = 0.0
+            if i < n - 1:
+                vth_next = work[_W_W, i + 1]
+                if full:
+                    vth_next = (1.0 - theta) * x[_X_V, i + 1] + theta * vth_next
+            uth = x[_X_U, i] + th_dt * vth
+            rel = sd_th - vth
+            dtcb = par[_P_DTCB, i]
+            d_work += ds * par[_P_KB, i] * (s_th - uth) + dtcb * rel * sd_th
+            ddamp += dtcb * rel * rel
+            if i < n - 1:
+                dv = vth_next - vth
+                ddamp_links += par[_P_DTCL, i] * dv * dv
+            imp = work[_W_IMP, i]
+            dfric += imp * vth
+            x[_X_U, i] += dt * vth
+            x[_X_V, i] = work[_W_W, i]
+            x[_X_F, i] = imp * inv_dt
+            if unslipped > 0 and state[_I_ST, i] != 0 and math.isnan(x[_X_FIRST, i]):
+                x[_X_FIRST, i] = t1
+                unslipped -= 1
+            vth = vth_next
+        isc[_K_UNSLIPPED] = unslipped
+        sc[_S_WORK] += d_work
+        sc[_S_DFRIC] += dfric
+        sc[_S_DDAMP] += ddamp + ddamp_links
+        if unslipped == 0 and math.isnan(sc[_S_GROSS]):
+            # t_A as result.gross_slip_time defines it: the last end's first slip.
+            sc[_S_GROSS] = t1
         total += solves
-        if (k + 1) % stride == 0:
+        # Every stride-th step, and the last one (so a thinned record still ends at the end);
+        # counted down, as a modulo would cost an integer division per step.
+        to_record -= 1
+        if to_record == 0:
+            to_record = stride
+        if (to_record == stride or step == last) and j < n_rec:
+            # As _record, written out for the same reason as the step.
             for i in range(n):
-                rec[j, 0, i] = x[_X_U, i]
-                rec[j, 1, i] = x[_X_V, i]
-                rec[j, 2, i] = x[_X_F, i]
-                rec[j, 3, i] = 1.0 if state[0, i] == 0 else 0.0
-            rec_e[j, 0] = sc[_S_WORK]
-            rec_e[j, 1] = sc[_S_DFRIC]
-            rec_e[j, 2] = sc[_S_DDAMP]
+                position[j, i] = x[_X_U, i]
+                velocity[j, i] = x[_X_V, i]
+                friction[j, i] = x[_X_F, i]
+                stuck[j, i] = state[_I_ST, i] == 0
+            flows[j, 0] = sc[_S_WORK]
+            flows[j, 1] = sc[_S_DFRIC]
+            flows[j, 2] = sc[_S_DDAMP]
             j += 1
     return total
 
@@ -338,26 +527,39 @@ try:  # numba is optional: without it the same kernel runs as plain Python.
     import numba
     from numba.extending import register_jitable
 
-    # register_jitable keeps _thomas a Python function when called from Python and compiles
-    # it into the caller when called from jitted code: one source for both backends.
-    _thomas = register_jitable(_thomas)
-    _step_kernel = register_jitable(_step_kernel)
+    # register_jitable keeps the helpers Python functions when called from Python and
+    # compiles them into the caller when called from jitted code: one source for both
+    # backends. No fastmath: it would reorder the sums and let results depend on the backend.
+    _violates = register_jitable(_violates)
+    _solve_segment = register_jitable(_solve_segment)
+    _resolve_pending = register_jitable(_resolve_pending)
+    _record = register_jitable(_record)
+    _back_and_check = register_jitable(_back_and_check)
     _NUMBA_AVAILABLE = True
 except ImportError:  # pragma: no cover - numba is in the lock file
     pass
 
 
-def _jitted(name: str) -> Any:
-    """Compile a numba kernel, or load it from the on-disk cache, on first use."""
-    if name not in _JIT:
-        fn = _step_kernel if name == "step" else _run_kernel
-        _JIT[name] = numba.njit(cache=True, nogil=True)(fn)
-    return _JIT[name]
+def _jitted() -> Any:
+    """Compile the numba kernel, or load it from the on-disk cache, on first use."""
+    if "run" not in _JIT:
+        _JIT["run"] = numba.njit(cache=True, nogil=True)(_run_kernel)
+    return _JIT["run"]
 
 
 def numba_available() -> bool:
     """Whether the compiled backend can be used."""
     return _NUMBA_AVAILABLE
+
+
+class Record(NamedTuple):
+    """What ``OnlineStepper.advance`` recorded: row 0 the state on entry, then every sample."""
+
+    position: FloatArray  # (samples + 1, n) displacement of each free end [m]
+    velocity: FloatArray  # (samples + 1, n) [m/s]
+    friction: FloatArray  # (samples + 1, n) mean friction over the step before the sample [N]
+    stuck: BoolArray  # (samples + 1, n)
+    energy: FloatArray  # (samples + 1, 3) accumulated work, friction and damping dissipation [J]
 
 
 class SteppingError(RuntimeError):
@@ -394,8 +596,7 @@ class OnlineStepper:
             raise ValueError(f"backend = {backend!r}: must be 'numba' or 'python'")
         if backend == "numba" and not _NUMBA_AVAILABLE:
             raise ValueError("backend = 'numba': numba is not importable here; use 'python'")
-        self._kernel: Any = _jitted("step") if backend == "numba" else _step_kernel
-        self._run: Any = _jitted("run") if backend == "numba" else _run_kernel
+        self._run: Any = _jitted() if backend == "numba" else _run_kernel
         self.backend: Backend = backend
         self.dt = float(dt)
         self.theta = float(theta)
@@ -411,22 +612,51 @@ class OnlineStepper:
         self.rest_position = np.array(chain.rest_position, dtype=f64)
         self._x = np.zeros((4, n))
         self._x[_X_FIRST] = np.nan
-        self._state = np.zeros((3, n), dtype=np.int64)
-        self._par = np.zeros((6, n))
-        self._par[_P_M] = mass
-        self._par[_P_KB] = kb
-        self._par[_P_CB] = np.asarray(chain.bending_damping, dtype=f64)
-        self._par[_P_CL, : n - 1] = np.asarray(chain.link_damping, dtype=f64)
-        self._par[_P_LS] = float(chain.mu_s) * fn
-        self._par[_P_LK] = float(chain.mu_k) * fn
-        self._work = np.zeros((9, n))
+        # The initial partition is all sticking, whose factors (work's g, e, cp) are zero.
+        self._state = np.zeros((_N_STATE, n), dtype=np.int64)
+        self._isc = np.zeros(_N_ISC, dtype=np.int64)
+        self._isc[_K_UNSLIPPED] = n
+        ks = float(chain.link_stiffness)
+        par = np.zeros((_N_PAR, n))
+        par[_P_M] = mass
+        par[_P_KB] = kb
+        par[_P_CB] = np.asarray(chain.bending_damping, dtype=f64)
+        par[_P_CL, : n - 1] = np.asarray(chain.link_damping, dtype=f64)
+        par[_P_LS] = float(chain.mu_s) * fn
+        par[_P_LK] = float(chain.mu_k) * fn
+        # A = M + theta dt C + theta^2 dt^2 K and rho = dt mu F_n are fixed for a fixed dt and
+        # theta: formed once here, with the operations in the order the kernel used to do
+        # them per step (so the values are bitwise those).
+        th_dt = self.theta * self.dt
+        th2_dt2 = th_dt * th_dt
+        cl = par[_P_CL, : n - 1]
+        c_row = par[_P_CB] + 0.0
+        c_row[1:] += cl
+        c_row[:-1] += cl
+        k_row = kb.copy()
+        k_row[1:] += ks
+        k_row[:-1] += ks
+        par[_P_DIAG] = mass + th_dt * c_row + th2_dt2 * k_row
+        par[_P_OFF, : n - 1] = -(th_dt * cl + th2_dt2 * ks)
+        par[_P_RS] = self.dt * par[_P_LS]
+        par[_P_RK] = self.dt * par[_P_LK]
+        par[_P_CLV] = (1.0 - self.theta) * par[_P_CL]
+        par[_P_DTCB] = self.dt * par[_P_CB]
+        par[_P_DTCL] = self.dt * par[_P_CL]
+        self._par = par
+        self._work = np.zeros((_N_WORK, n))
         self._sc = np.zeros(_N_SCALARS)
-        self._sc[_S_KS] = float(chain.link_stiffness)
+        self._sc[_S_KS] = ks
         self._sc[_S_DT] = self.dt
         self._sc[_S_TH] = self.theta
         self._sc[_S_S1] = float(base_position)
         self._sc[_S_SD1] = float(base_velocity)
         self._sc[_S_GROSS] = math.nan
+        # step() runs the same kernel for one step, with a reused drive column and record
+        # arrays of no rows.
+        self._drive1 = np.zeros((2, 1))
+        self._no_record = (np.empty((0, n)), np.empty((0, n)), np.empty((0, n)),
+                           np.empty((0, n), dtype=np.bool_), np.empty((0, 3)))
         self._t0 = float(time)
         self._steps = 0
         self.solves = 0  # total linear solves, a measure of pivoting effort
@@ -491,12 +721,11 @@ class OnlineStepper:
     def step(self, base_position: float, base_velocity: float) -> None:
         """Advance one step ``dt`` to the base state (position [m], velocity [m/s]) at t + dt."""
         sc = self._sc
-        sc[_S_S0] = sc[_S_S1]
-        sc[_S_SD0] = sc[_S_SD1]
-        sc[_S_S1] = base_position
-        sc[_S_SD1] = base_velocity
-        sc[_S_T1] = self._t0 + (self._steps + 1) * self.dt
-        solves: int = self._kernel(self._x, self._state, self._par, sc, self._work)
+        drive = self._drive1
+        drive[0, 0] = base_position
+        drive[1, 0] = base_velocity
+        solves: int = self._run(self._x, self._state, self._par, sc, self._work, self._isc, drive,
+                                self._t0, self._steps, 1, *self._no_record)
         if solves < 0:
             raise SteppingError(
                 f"friction pivoting did not converge at t = {self.time:.9g} s (dt = {self.dt:g} s)")
@@ -505,12 +734,14 @@ class OnlineStepper:
 
     def advance(
         self, base_positions: npt.ArrayLike, base_velocities: npt.ArrayLike, record_every: int = 1,
-    ) -> tuple[FloatArray, FloatArray]:
+    ) -> Record:
         """Take one step per entry of the base arrays (states at the steps' ends) in one call.
 
-        Returns ``(rec, energy)``: ``rec`` (samples, 4, n) holds displacement, velocity,
-        friction and 1.0 where stuck after every ``record_every``-th step, ``energy``
-        (samples, 3) the accumulated work, friction and damping dissipation there.
+        Returns a ``Record`` with ``samples + 1`` rows, ``samples = ceil(steps / record_every)``:
+        row 0 is the state on entry, row j the state after step ``j * record_every``, the last
+        row the state after the last step (also when ``record_every`` does not divide the
+        steps). The kernel writes into these arrays directly, so recording costs their size and
+        no more.
         """
         drive = np.ascontiguousarray(np.stack([np.asarray(base_positions, dtype=np.float64),
                                                np.asarray(base_velocities, dtype=np.float64)]))
@@ -519,11 +750,13 @@ class OnlineStepper:
         if record_every < 1:
             raise ValueError(f"record_every = {record_every!r}: must be a positive integer")
         n_steps = drive.shape[1]
-        rec = np.zeros((n_steps // record_every, 4, self.n))
-        rec_e = np.zeros((n_steps // record_every, 3))
-        t_start = self._t0 + self._steps * self.dt
-        solves: int = self._run(self._x, self._state, self._par, self._sc, self._work, drive,
-                                t_start, int(record_every), rec, rec_e)
+        rows = -(-n_steps // record_every) + 1
+        rec = Record(position=np.empty((rows, self.n)), velocity=np.empty((rows, self.n)),
+                     friction=np.empty((rows, self.n)),
+                     stuck=np.empty((rows, self.n), dtype=np.bool_), energy=np.empty((rows, 3)))
+        solves: int = self._run(self._x, self._state, self._par, self._sc, self._work, self._isc,
+                                drive, self._t0, self._steps, int(record_every), rec.position, rec.velocity,
+                                rec.friction, rec.stuck, rec.energy)
         if solves < 0:
             self._steps += -solves - 1
             raise SteppingError(
@@ -531,4 +764,4 @@ class OnlineStepper:
                 f"(dt = {self.dt:g} s)")
         self.solves += solves
         self._steps += n_steps
-        return rec, rec_e
+        return rec

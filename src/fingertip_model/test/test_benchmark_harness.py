@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from fingertip_model.benchmark import harness
 from fingertip_model.benchmark.measures import compare, default_grid, stick_slip_events
-from fingertip_model.benchmark.report import write_all
+from fingertip_model.benchmark.report import HEADLINE_END, HEADLINE_START, update_headline, write_all
 from fingertip_model.benchmark.run import Config, health, run_benchmark
 from fingertip_model.benchmark.scenes import paper_scene, stability_scenes
 from fingertip_model.chain import Chain
@@ -135,3 +135,18 @@ def test_reduced_benchmark_writes_a_well_formed_report(tmp_path: Path) -> None:
     assert all(t["met"] in (True, False) for t in data["targets"])
     readme = (tmp_path / "README.md").read_text(encoding="utf-8")
     assert "## Stability matrix" in readme and "## Targets of the issue" in readme
+
+
+def test_headline_goes_between_the_markers_only(tmp_path: Path) -> None:
+    report = {"machine": {"date_utc": "2026-01-01T00:00:00Z", "cpu_model": "cpu", "cores_usable": 2},
+              "targets": [{"target": "t1", "measured": "1.5x", "met": False}]}
+    readme = tmp_path / "README.md"
+    readme.write_text(f"before\n{HEADLINE_START}\nstale | table\n{HEADLINE_END}\nafter\n", encoding="utf-8")
+    assert update_headline(readme, report)
+    text = readme.read_text(encoding="utf-8")
+    assert text.startswith("before\n") and text.endswith(f"{HEADLINE_END}\nafter\n")
+    assert "stale" not in text and "| t1 | 1.5x | **not met** |" in text
+    plain = tmp_path / "PLAIN.md"
+    plain.write_text("no markers here\n", encoding="utf-8")
+    assert not update_headline(plain, report)
+    assert plain.read_text(encoding="utf-8") == "no markers here\n"

@@ -1,6 +1,7 @@
 """The Moreau-Jean online stepper: closed forms, limits, stiffness, symmetry, energy, backends."""
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -172,11 +173,27 @@ def test_advance_equals_step_by_step() -> None:
     a, b = OnlineStepper(chain, 1e-3), OnlineStepper(chain, 1e-3)
     fr = _drive(a, scene, 2500)
     t = (np.arange(2500) + 1) * 1e-3
-    rec, _ = b.advance(scene.base_motion().position(t), scene.base_motion().velocity(t))
-    np.testing.assert_array_equal(rec[:, 2, :], np.array(fr))
+    rec = b.advance(scene.base_motion().position(t), scene.base_motion().velocity(t))
+    assert rec.position.shape == (2501, chain.n) and rec.energy.shape == (2501, 3)
+    assert np.all(rec.stuck[0]) and np.all(rec.position[0] == 0.0)  # row 0: the state on entry
+    np.testing.assert_array_equal(rec.friction[1:], np.array(fr))
+    np.testing.assert_array_equal(rec.position[-1], a.position)
+    assert tuple(rec.energy[-1]) == a.energy_flows
     np.testing.assert_array_equal(a.first_slip_time, b.first_slip_time)
     assert a.gross_slip_time == b.gross_slip_time and math.isfinite(a.gross_slip_time)
     assert a.time == pytest.approx(2.5) and b.time == pytest.approx(2.5)
+
+
+def test_a_thinned_record_still_ends_with_the_last_step() -> None:
+    # 3000 steps recorded every 31: rows after steps 31, 62, ..., 2976 and then 3000.
+    scene = load_scene("paper")
+    full = simulate(scene, solver="stepper", dt=1e-3)
+    thin = simulate(scene, solver="stepper", dt=1e-3, record_every=31)
+    assert thin.time.size == 1 + 96 + 1
+    assert thin.time[-1] == pytest.approx(scene.duration) and thin.time[-2] == pytest.approx(2.976)
+    np.testing.assert_array_equal(thin.position[-1], full.position[-1])
+    np.testing.assert_array_equal(thin.position[1], full.position[31])
+    assert thin.energy.work[-1] == full.energy.work[-1]
 
 
 @pytest.mark.skipif(not numba_available(), reason="numba not importable")
@@ -199,3 +216,153 @@ def test_bad_arguments_are_refused() -> None:
         OnlineStepper(chain, 1e-3, backend="fortran")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="unknown"):
         simulate(load_scene("paper"), solver="stepper", dtt=1e-3)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Chain:
+    """A hand-made ChainLike: uneven ends, one held by large friction, one without any."""
+
+    rest_position: np.ndarray
+    normal_force: np.ndarray
+    bending_stiffness: np.ndarray
+    mass: np.ndarray
+    bending_damping: np.ndarray
+    link_damping: np.ndarray
+    link_stiffness: float
+    mu_s: float
+    mu_k: float
+
+
+def _dense_step_data(c: _Chain, dt: float, theta: float, u: np.ndarray, v: np.ndarray, *,
+                     s: tuple[float, float], sd: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """A and b of one Moreau-Jean step, assembled densely and independently of the kernel."""
+    n = u.size
+    k = np.diag(c.bending_stiffness.astype(float))
+    damp = np.diag(c.bending_damping.astype(float))
+    for i in range(n - 1):
+        for mat, val in ((k, c.link_stiffness), (damp, c.link_damping[i])):
+            mat[i, i] += val
+            mat[i + 1, i + 1] += val
+            mat[i, i + 1] -= val
+            mat[i + 1, i] -= val
+    s_th = theta * s[1] + (1 - theta) * s[0]
+    sd_th = theta * sd[1] + (1 - theta) * sd[0]
+    a = np.diag(c.mass) + theta * dt * damp + (theta * dt) ** 2 * k
+    b = c.mass * v + dt * (-k @ (u + theta * (1 - theta) * dt * v) + c.bending_stiffness * s_th
+                           - (1 - theta) * damp @ v + c.bending_damping * sd_th)
+    return a, b
+
+
+def _enumerated_lcp(a: np.ndarray, b: np.ndarray, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The friction LCP A w = b - P, P_i in rho_i Sign(w_i), by trying every partition."""
+    n = b.size
+    best: tuple[float, np.ndarray, np.ndarray] | None = None
+    for st in itertools.product((-1, 0, 1), repeat=n):
+        sv = np.array(st)
+        slip = sv != 0
+        w = np.zeros(n)
+        if slip.any():
+            w[slip] = np.linalg.solve(a[np.ix_(slip, slip)], (b - rho * sv)[slip])
+        imp = b - a @ w
+        # Distance from consistency, in units of the impulses in play.
+        bad = max(float(np.max(np.where(slip, -sv * w * np.diag(a), np.abs(imp) - rho), initial=0.0)),
+                  0.0) / (float(np.max(np.abs(b))) + float(np.max(rho)) + 1e-300)
+        if best is None or bad < best[0]:
+            best = (bad, sv, w)
+    assert best is not None and best[0] < 1e-9, best
+    return best[1], best[2]
+
+
+def test_segment_pivoting_agrees_with_an_enumerated_dense_lcp() -> None:
+    # Four ends: the second held by large friction (it splits the chain into segments), the
+    # last frictionless, mu_s > mu_k, a base shaken back and forth so that ends stick, slip
+    # and reverse again and again: the partition changes in most steps, with promotions.
+    c = _Chain(rest_position=np.zeros(4), normal_force=np.array([0.02, 0.5, 0.03, 0.0]),
+               bending_stiffness=np.array([2.0, 3.0, 1.5, 2.5]),
+               mass=np.array([1e-3, 2e-3, 0.0, 5e-4]), bending_damping=np.array([1e-3, 0.0, 2e-3, 0.0]),
+               link_damping=np.array([0.0, 1e-3, 5e-4]), link_stiffness=40.0, mu_s=0.6, mu_k=0.35)
+    dt, theta = 2e-3, 0.75
+    st = OnlineStepper(c, dt, theta=theta, base_velocity=0.18, backend="python")
+    fast = OnlineStepper(c, dt, theta=theta, base_velocity=0.18) if numba_available() else None
+    u, v = np.zeros(4), np.zeros(4)
+    part = np.zeros(4, dtype=int)
+    lim_s, lim_k = c.mu_s * c.normal_force, c.mu_k * c.normal_force
+    changes = promotions = 0
+    for k in range(300):
+        t0, t1 = k * dt, (k + 1) * dt
+        s = (0.02 * math.sin(9.0 * t0) * (1 + t0), 0.02 * math.sin(9.0 * t1) * (1 + t1))
+        sd = tuple(0.02 * (9.0 * math.cos(9.0 * t) * (1 + t) + math.sin(9.0 * t)) for t in (t0, t1))
+        a, b = _dense_step_data(c, dt, theta, u, v, s=s, sd=sd)
+        rho = dt * np.where(part == 0, lim_s, lim_k)
+        new, w = _enumerated_lcp(a, b, rho)
+        promote = (part != 0) & (new != part) & (lim_s > lim_k)
+        while promote.any():  # mu_s for slipping ends that stopped or reversed in the step
+            promotions += 1
+            rho = np.where(promote, dt * lim_s, rho)
+            new, w = _enumerated_lcp(a, b, rho)
+            promote = promote | ((part != 0) & (new != part) & (lim_s > lim_k))
+            if np.all(rho[promote] == dt * lim_s[promote]):
+                break
+        imp = b - a @ w
+        changes += int(np.sum(new != part))
+        part = new
+        vth = (1 - theta) * v + theta * w
+        u, v = u + dt * vth, w
+        st.step(s[1], sd[1])
+        scale = float(np.max(np.abs(v))) + 1e-30
+        np.testing.assert_array_equal(st.slip_direction, part)
+        np.testing.assert_allclose(st.velocity, v, rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(st.position, u, rtol=0, atol=1e-9 * float(np.max(np.abs(u)) + 1e-30))
+        np.testing.assert_allclose(st.friction, imp / dt, rtol=0,
+                                   atol=1e-9 * float(np.max(np.abs(imp / dt)) + 1e-30))
+        if fast is not None:  # the compiled kernel is the same code: equal to round-off
+            fast.step(s[1], sd[1])
+            np.testing.assert_array_equal(fast.slip_direction, st.slip_direction)
+            np.testing.assert_allclose(fast.velocity, st.velocity, rtol=0, atol=1e-13 * scale)
+    assert changes > 50 and promotions > 5, (changes, promotions)
+
+
+def test_random_jolts_satisfy_the_dense_friction_law_every_step() -> None:
+    # Random chains (massless ends, links up to 1e4 x stiffer) hit by random jolts of the base:
+    # block pivots overshoot, new violations appear after re-solves and the single-pivot
+    # fallback runs. Each step is certified against the dense LCP (its solution is unique, so
+    # satisfying it is being it), and the compiled kernel must agree with the Python one.
+    rng = np.random.default_rng(1)
+    for _ in range(12):
+        n = 6
+        c = _Chain(rest_position=np.zeros(n), normal_force=rng.uniform(0, 0.5, n),
+                   bending_stiffness=rng.uniform(0.5, 3, n), mass=rng.choice([0.0, 1e-3, 1e-2], n),
+                   bending_damping=rng.uniform(0, 1e-3, n), link_damping=rng.uniform(0, 1e-3, n - 1),
+                   link_stiffness=float(10 ** rng.uniform(0, 4)), mu_s=0.6, mu_k=0.3)
+        dt, theta = 1e-3, float(rng.uniform(0.5, 1))
+        st = OnlineStepper(c, dt, theta=theta, backend="python")
+        fast = OnlineStepper(c, dt, theta=theta) if numba_available() else None
+        lim_s, lim_k = dt * c.mu_s * c.normal_force, dt * c.mu_k * c.normal_force
+        s_prev = sd_prev = 0.0
+        for _ in range(150):
+            s, sd = float(rng.normal(0, 0.2)), float(rng.normal(0, 50))
+            a, b = _dense_step_data(c, dt, theta, st.position, st.velocity, s=(s_prev, s),
+                                    sd=(sd_prev, sd))
+            part = st.slip_direction
+            st.step(s, sd)
+            s_prev, sd_prev = s, sd
+            new, w = st.slip_direction, st.velocity
+            imp = b - a @ w
+            tol = 1e-9 * (float(np.max(np.abs(b))) + float(np.max(lim_s)))
+            must_s = (part == 0) | (new != part)  # mu_s: was sticking, or stopped/reversed
+            rho_hi = lim_s
+            rho_lo = np.where(must_s, lim_s, lim_k)
+            assert np.all(w[new == 0] == 0.0)
+            assert np.all(np.abs(imp[new == 0]) <= rho_hi[new == 0] + tol)
+            slip = new != 0
+            assert np.all(new[slip] * w[slip] >= -tol)
+            pull = new[slip] * imp[slip]  # the impulse on a slipping end is its limit
+            assert np.all((np.abs(pull - rho_lo[slip]) <= tol) | (np.abs(pull - rho_hi[slip]) <= tol))
+            np.testing.assert_allclose(st.friction, imp / dt, rtol=0, atol=tol / dt)
+            if fast is not None:
+                fast.step(s, sd)
+                np.testing.assert_array_equal(fast.slip_direction, new)
+                np.testing.assert_allclose(fast.velocity, w, rtol=0,
+                                           atol=1e-12 * (float(np.max(np.abs(w))) + 1e-30))
+        if fast is not None:
+            assert fast.solves == st.solves

@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(args_list)
 
     # Only now, with the thread variables in place, may numpy (imported by these) load.
-    from fingertip_model.benchmark.report import write_all  # noqa: PLC0415
+    from fingertip_model.benchmark.report import update_headline, write_all  # noqa: PLC0415
     from fingertip_model.benchmark.run import Config, default_out, run_benchmark  # noqa: PLC0415
 
     out = args.out or default_out()
@@ -54,6 +54,11 @@ def main(argv: list[str] | None = None) -> int:
     command = "python -m fingertip_model.benchmark " + " ".join(args_list)
     files = write_all(report, out, command.strip())
     log(f"wrote {', '.join(files)} to {out}")
+    if out == default_out():
+        # The committed report: its targets table also goes into the package README.
+        readme = Path(__file__).resolve().parents[2] / "README.md"
+        if readme.is_file() and update_headline(readme, report):
+            log(f"updated the headline table in {readme}")
     return 0
 
 

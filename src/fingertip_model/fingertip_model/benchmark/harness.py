@@ -165,24 +165,47 @@ spec = json.loads(sys.argv[1])
 from fingertip_model import simulate
 from fingertip_model.scene import Scene
 scene = Scene(**spec["scene"])
+online = spec["solver"] == "online"
+
+
+def run(sc):
+    if not online:
+        return simulate(sc, solver=spec["solver"], **spec["options"])
+    # The online node's path: one OnlineStepper, one step() per tick, nothing recorded.
+    import numpy as np
+    from fingertip_model.chain import Chain
+    from fingertip_model.stepper import OnlineStepper
+    dt = float(spec["options"].get("dt", 1e-3))
+    motion = sc.base_motion()
+    stepper = OnlineStepper(Chain.from_scene(sc), dt)
+    steps = max(1, round(sc.duration / dt))
+    t = (np.arange(steps) + 1) * dt
+    pos, vel = motion.position(t).tolist(), motion.velocity(t).tolist()
+    for k in range(steps):
+        stepper.step(pos[k], vel[k])
+    return stepper
+
+
 if spec.get("warm"):
-    simulate(scene.replace(duration=min(scene.duration, 1e-3)), solver=spec["solver"], **spec["options"])
+    run(scene.replace(duration=min(scene.duration, 1e-3)))
 base_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 tracemalloc.start()
 t0 = time.process_time()
-result = simulate(scene, solver=spec["solver"], **spec["options"])
+result = run(scene)
 cpu = time.process_time() - t0
 _, peak = tracemalloc.get_traced_memory()
 tracemalloc.stop()
 rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+samples = 0 if online else int(result.time.size)
 print(json.dumps({"tracemalloc_peak_bytes": peak, "maxrss_kib": rss, "baseline_maxrss_kib": base_rss,
-                  "cpu_s": cpu, "samples": int(result.time.size)}))
+                  "cpu_s": cpu, "samples": samples}))
 """
 
 
 def peak_memory(scene_fields: dict[str, Any], solver: str, options: dict[str, Any],
                 timeout_s: float, *, warm: bool = True) -> dict[str, Any]:
-    """Peak memory of one ``simulate`` call in a fresh interpreter.
+    """Peak memory of one ``simulate`` call in a fresh interpreter (``solver="online"``: an
+    ``OnlineStepper`` stepped with ``step()`` over the scene, the model node's path, no record).
 
     Two figures, because neither alone is honest: tracemalloc's peak counts every allocation
     made through Python's allocators during the call (numpy arrays included) and nothing else;

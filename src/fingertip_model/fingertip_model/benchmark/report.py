@@ -188,21 +188,26 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
                     "measured": f"fitted exponent {exp['exponent']:.3g} over n = {exp['n_range'][0]}.."
                                 f"{exp['n_range'][1]} (CPU of a {cg['duration']:g} s run at dt = 1 ms)",
                     "met": exp["exponent"] <= 1.15})
-    mem = [m for m in cg.get("memory", []) if m["solver"] == "stepper" and m.get("status") == "ok"]
-    if mem:
-        big = max(mem, key=lambda m: m["N"])
+    online = _memory_target_rows(cg, "online")
+    recorded = _memory_target_rows(cg, "stepper")
+    if online or recorded:
+        main_rows = online or recorded
+        big = max(main_rows, key=lambda m: m["N"])
         peak = big["tracemalloc_peak_bytes"] / 2**20
         rss = (big["maxrss_kib"] - big["baseline_maxrss_kib"]) / 1024
-        slope = None
-        if len(mem) >= 2:
-            pts = [(m["n"], m["tracemalloc_peak_bytes"]) for m in mem if m["n"] >= 100]
-            if len(pts) >= 2:
-                slope = float(np.polyfit(np.log([p[0] for p in pts]), np.log([p[1] for p in pts]), 1)[0])
-        out.append({"target": "memory linear in N; N = 10^4 under 100 MB",
-                    "measured": f"stepper N = {big['N']} (n = {big['n']}): tracemalloc peak {peak:.3g} MiB, "
-                                f"max-RSS growth over the loaded interpreter {rss:.3g} MiB, whole process "
-                                f"{big['maxrss_kib'] / 1024:.3g} MiB; fitted memory exponent "
-                                f"{'n/a' if slope is None else f'{slope:.3g}'}",
+        slope = _memory_exponent(main_rows)
+        what = "OnlineStepper.step loop (the model node's path)" if online else "stepper via simulate"
+        text = (f"{what}, N = {big['N']} (n = {big['n']}): tracemalloc peak {peak:.3g} MiB, max-RSS "
+                f"growth over the loaded interpreter {rss:.3g} MiB, whole process "
+                f"{big['maxrss_kib'] / 1024:.3g} MiB; fitted memory exponent "
+                f"{'n/a' if slope is None else f'{slope:.3g}'}")
+        if online and recorded:
+            rb = max(recorded, key=lambda m: m["N"])
+            rslope = _memory_exponent(recorded)
+            text += (f". simulate() with its Result (every state of {rb['samples']} samples recorded) at "
+                     f"N = {rb['N']}: tracemalloc peak {rb['tracemalloc_peak_bytes'] / 2**20:.3g} MiB, "
+                     f"exponent {'n/a' if rslope is None else f'{rslope:.3g}'}")
+        out.append({"target": "memory linear in N; N = 10^4 under 100 MB", "measured": text,
                     "met": big["N"] >= 10000 and peak < 100 and (slope is None or slope <= 1.15)})
     stab = report.get("stability", {})
     if stab:
@@ -211,6 +216,18 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
                     "measured": "failing: " + (", ".join(bad) if bad else "none")
                                 + f" (of {len(stab['rows'])} scenes)", "met": not bad})
     return out
+
+
+def _memory_target_rows(cg: dict[str, Any], solver: str) -> list[dict[str, Any]]:
+    return [m for m in cg.get("memory", []) if m["solver"] == solver and m.get("status") == "ok"]
+
+
+def _memory_exponent(rows: list[dict[str, Any]]) -> float | None:
+    """Slope of log peak memory on log n over the chains with n >= 100 (None if under 2)."""
+    pts = [(m["n"], m["tracemalloc_peak_bytes"]) for m in rows if m["n"] >= 100]
+    if len(pts) < 2:
+        return None
+    return float(np.polyfit(np.log([p[0] for p in pts]), np.log([p[1] for p in pts]), 1)[0])
 
 
 def _passes(cell: dict[str, Any]) -> bool:
@@ -236,6 +253,59 @@ def _why(cell: dict[str, Any]) -> str:
     if not h.get("finished"):
         return "stopped before the end of the run"
     return ""
+
+
+def _cause(solver: str, cell: dict[str, Any], facts: dict[str, Any]) -> str:
+    """Why a solver fails a scene, from the scene's facts (appended to ``_why``'s one line)."""
+    msg = str(cell.get("message", ""))
+    status = cell.get("status")
+    if msg.startswith("not run") or status == "skipped":
+        return ""
+    omega = facts.get("omega_max")
+    dur = facts.get("duration_s")
+    st = cell.get("stats", {})
+    if solver == "event" and status == "timeout" and omega and dur:
+        samples = dur * _SWEEP_PER_PERIOD * omega / (2.0 * math.pi)
+        period = 2.0 * math.pi / omega
+        return (f". Cause: the event sweep samples each constraint that can reach zero at 1/16 of the "
+                f"shortest free period; here omega_max = {omega:.3g} rad/s (period {period:.3g} s), "
+                f"up to {samples:.2g} samples over the {dur:g} s run (paper scene: 7e4). The fast modes are "
+                "undamped, so the method must resolve them wherever a constraint is near zero: the "
+                "stepper (L-stable) or the quasi-static solver are the tools for such a scene")
+    if solver == "mujoco":
+        if "mjMINVAL" in msg:
+            return (". Cause: MuJoCo refuses bodies lighter than mjMINVAL (1e-15): its dynamics are "
+                    "M qacc = f, so the massless (quasi-static) limit cannot be expressed")
+        if "frictionloss" in msg:
+            return ""
+        if st.get("stability_limit") and st.get("dt") and st["dt"] > st["stability_limit"]:
+            return (". Cause: implicitfast integrates only velocity-dependent forces implicitly; the "
+                    "tendon stiffness stays explicit (semi-implicit Euler), so the explicit limit "
+                    "applies and the run diverges")
+        if status == "timeout" and dur:
+            return (f". Cause: {dur / 1e-4:.3g} steps of dt = 1e-4 s, each a Newton solve over every "
+                    "friction row plus the noslip iterations, do not fit the cap at this size")
+    if solver == "lsoda" and "different signs" in msg:
+        return (". Cause: scipy's event location runs brentq on LSODA's dense output between the last "
+                "two steps; that interpolant is inaccurate inside the step (scipy issues #14480, "
+                "PR #14552), so it can miss the sign change the step's end values showed")
+    events = int(facts.get("reference_events", 0))
+    restarts = (f"; and solve_ivp restarts after every stick/slip event ({events} in the reference)"
+                if events else "")
+    if solver in ("bdf", "lsoda") and status == "timeout":
+        return (". Cause: the chain's fast modes are (nearly) undamped, eigenvalues near the imaginary "
+                "axis, where BDF of order 3 to 5 is not stable (A(alpha)-stable only, alpha = 86, 73, 51 "
+                "degrees: a textbook property, not measured here), which limits the steps of BDF and of "
+                "LSODA in its stiff mode" + restarts)
+    if solver == "radau" and status == "timeout":
+        return (". Cause: Radau must resolve the undamped vibrations to its tolerance" + restarts)
+    if solver == "quasistatic" and status == "timeout":
+        return (". Cause: its cost grows faster than n (see the cost-growth exponent) and the 3 s run "
+                "has 15x the 0.2 s cost-growth drag")
+    return ""
+
+
+_SWEEP_PER_PERIOD = 16
 
 
 def _stability_cell(cell: dict[str, Any]) -> str:
@@ -491,9 +561,12 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                          "allocations during "
                          "the call; RSS: whole-process max RSS, and its growth over the interpreter with "
                          "everything imported and the kernels loaded):\n")
-            parts.append(_md_table(["solver", "N", "n", "tracemalloc peak [MiB]", "max RSS [MiB]",
+            parts.append("`online`: an OnlineStepper stepped with `step()` for the whole run, nothing "
+                         "kept (what the model node does); the others: `simulate()`, whose Result keeps "
+                         "every recorded sample (column 'samples').\n")
+            parts.append(_md_table(["solver", "N", "n", "samples", "tracemalloc peak [MiB]", "max RSS [MiB]",
                                     "RSS growth [MiB]"],
-                                   [[m["solver"], str(m["N"]), str(m["n"]),
+                                   [[m["solver"], str(m["N"]), str(m["n"]), str(m.get("samples", "")),
                                      _fmt(m["tracemalloc_peak_bytes"] / 2**20) if m.get("status") == "ok"
                                      else m.get("message", ""),
                                      _fmt(m["maxrss_kib"] / 1024) if m.get("status") == "ok" else "",
@@ -553,16 +626,42 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
         parts.append(f"- Siconos: not available: {sc.get('message', 'not tried')}")
     parts.append("- scipy `solve_ivp` (Radau, BDF, LSODA) with events: the model's `radau`/`bdf`/`lsoda` "
                  "solvers, rows above.\n")
-    fails = [(r["label"], _why(r)) for r in report.get("work_precision", []) if not _passes(r)]
+    fails = [(r["label"], _why(r) + _cause(r["solver"], r, {"duration_s": 3.0}))
+             for r in report.get("work_precision", []) if not _passes(r)]
     if stab:
         for r in stab["rows"]:
             for c, cell in r["cells"].items():
                 if not _passes(cell):
-                    fails.append((f"{r['key']} / {c}", _why(cell)))
+                    fails.append((f"{r['key']} / {c}", _why(cell) + _cause(c, cell, r.get("facts", {}))))
     parts.append("## Every failure, explained\n")
     parts.append("\n".join(f"- {a}: {b}" for a, b in fails) if fails else "None.")
     parts.append("")
     return "\n".join(parts) + "\n"
+
+
+HEADLINE_START = "<!-- benchmark headline: written by python -m fingertip_model.benchmark -->"
+HEADLINE_END = "<!-- end of benchmark headline -->"
+
+
+def update_headline(readme: Path, report: dict[str, Any]) -> bool:
+    """Replace the text between the headline markers of ``readme`` with the targets table.
+
+    Lets a package README show the run's headline numbers without anyone typing them in; a
+    README without both markers is left alone (returns False).
+    """
+    text = readme.read_text(encoding="utf-8")
+    a, b = text.find(HEADLINE_START), text.find(HEADLINE_END)
+    if a < 0 or b < a:
+        return False
+    m = report.get("machine", {})
+    table = _md_table(["target of issue #4", "measured", "met"],
+                      [[t["target"], t["measured"], "met" if t["met"] else "**not met**"]
+                       for t in report.get("targets", [])])
+    body = (f"{HEADLINE_START}\n\nRun {m.get('date_utc', '')}, {m.get('cpu_model', '')}, "
+            f"{m.get('cores_usable', '')} cores; the whole report: docs/benchmarks/README.md.\n\n"
+            f"{table}\n\n")
+    readme.write_text(text[:a] + body + text[b:], encoding="utf-8")
+    return True
 
 
 def write_all(report: dict[str, Any], out: Path, command: str) -> list[str]:

@@ -178,6 +178,16 @@ def _record_every(duration: float, dt: float) -> int:
     return per_grid
 
 
+# Largest record (samples x ends) a stability cell or a fallback reference keeps: 16 MB per
+# recorded array.
+_MAX_RECORD_VALUES = 2_000_000
+
+
+def _thin_record(duration: float, dt: float, n: int) -> int:
+    """Record stride that keeps samples x ends under _MAX_RECORD_VALUES (1 for small chains)."""
+    return max(1, math.ceil(round(duration / dt) * n / _MAX_RECORD_VALUES))
+
+
 # ---------------------------------------------------------------- sections
 def _work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarray,
                     peers: dict[str, Any]) -> list[dict[str, Any]]:
@@ -415,9 +425,13 @@ def _exponents(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def _memory(cfg: Config, ns: list[int], duration: float, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out: list[dict[str, Any]] = []
     ran = {(r["solver"], r["N"]) for r in rows if r.get("status") == "ok"}
-    for solver, options in (("stepper", {"dt": 1e-3}), ("event", {}), ("quasistatic", {})):
+    # "online" is the stepper as the model node runs it (step() per tick, nothing kept);
+    # "stepper" is simulate(), whose Result holds every recorded state (its record is data the
+    # caller asked for: 25 bytes per end per sample, thinned with record_every).
+    for solver, options in (("online", {"dt": 1e-3}), ("stepper", {"dt": 1e-3}), ("event", {}),
+                            ("quasistatic", {})):
         for big_n in ns:
-            if (solver, big_n) not in ran:
+            if (("stepper" if solver == "online" else solver), big_n) not in ran:
                 continue
             cfg.log(f"  memory: {solver} N={big_n}")
             scene = cost_growth_scene(big_n, duration)
@@ -500,17 +514,23 @@ def _stability(cfg: Config, peers: dict[str, Any], growth: dict[str, Any] | None
             # C-level eig cannot be interrupted in this process: its cell runs isolated below.
             reference, ref_note = None, f"event solver not run in-process at n = {n} (dense 2n x 2n modes)"
         if reference is None:
-            # Large chains: recorded every 1 ms, so that the record (and its copy out of the
-            # child) stays small.
-            fb, fallback = _fallback_reference(scene, ref_cap, 1e-5 if n < 500 else 1e-4,
-                                               1 if n < 500 else 10)
+            # Large chains: thinned records, so that the record (and its copy out of the child)
+            # stays small.
+            ref_dt = 1e-5 if n < 500 else 1e-4
+            fb, fallback = _fallback_reference(scene, ref_cap, ref_dt,
+                                               _thin_record(scene.duration, ref_dt, n))
             ref_note = f"{ref_note}; reference: {fallback}" if fb is not None else \
                 f"{ref_note}; no reference ({fallback})"
             reference = fb
         cells: dict[str, Any] = {}
         tasks: list[tuple[str, Callable[[], dict[str, Any]]]] = []
-        for solver, label, options in solvers:
+        for solver, label, solver_options in solvers:
             skip = _growth_skip(growth, solver, n) if solver != "stepper" else None
+            options = dict(solver_options)
+            if solver == "stepper":
+                # Thinning the record changes no step (the stepper's first-slip times are its
+                # own online values); at n = 20001 a full record of 3 s would be 1.4 GB.
+                options["record_every"] = _thin_record(scene.duration, 1e-3, n)
             if solver == "event" and event_timed_out is not None:
                 # The same call under the same cap, just made for the reference: not repeated.
                 cells[solver] = {"label": label, "status": "timeout",
@@ -541,7 +561,14 @@ def _stability(cfg: Config, peers: dict[str, Any], growth: dict[str, Any] | None
             cells[key] = cell
         order = [solver for solver, _label, _options in solvers] + ["mujoco", "siconos"]
         cells = {k: cells[k] for k in order if k in cells}
-        rows.append({"key": bench.key, "stresses": bench.stresses, "n": n, "reference": ref_note,
+        limit = stability_limit(Chain.from_scene(scene))
+        facts: dict[str, Any] = {"duration_s": scene.duration, "stability_limit_s": limit,
+                                 "omega_max": 2.0 / limit if limit > 0.0 else math.inf}
+        if reference is not None and reference.solver == "event":
+            facts["reference_events"] = int(reference.stats.get("events_break", 0)
+                                            + reference.stats.get("events_stick", 0))
+        rows.append({"key": bench.key, "stresses": bench.stresses, "n": n, "facts": facts,
+                     "reference": ref_note,
                      "cells": cells})
     return {"rows": rows, "cap_s": cap, "workers": workers}
 
@@ -579,6 +606,7 @@ def _stability_peers(bench: BenchScene, reference: Result | None, grid: np.ndarr
             timing, result = harness.time_cpu(lambda: solve_mujoco(scene, st), repeats=1, budget_s=0.5,
                                               warmup=False)
             cell: dict[str, Any] = {"cpu": timing.to_json(), "health": health(result, scene),
+                                    "stats": _small_stats(result.stats),
                                     "energy_residual": result.energy.relative_residual}
             if reference is not None:
                 cell["errors"] = compare(result, reference, grid).to_json()

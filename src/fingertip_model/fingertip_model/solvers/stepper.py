@@ -66,26 +66,23 @@ def solve_stepper(
     t_steps = (np.arange(steps) + 1) * stepper.dt
     s = motion.position(t_steps)
     sd = motion.velocity(t_steps)
-    rec, flows = stepper.advance(s, sd, record_every=stride)
-    # Sample 0 is the initial state (everything at rest, all ends stuck).
-    n = chain.n
-    idx = np.arange(stride - 1, steps, stride)[: rec.shape[0]]
+    # The kernel writes the result arrays themselves (row 0: the initial state, at rest and
+    # all stuck); nothing below copies them.
+    rec = stepper.advance(s, sd, record_every=stride)
+    idx = np.arange(stride - 1, steps, stride)
+    if idx.size == 0 or idx[-1] != steps - 1:
+        idx = np.append(idx, steps - 1)  # the kernel records the last step too
     time = np.concatenate([[0.0], t_steps[idx]])
     base_position = np.concatenate([motion.position(np.zeros(1)), s[idx]])
     base_velocity = np.concatenate([motion.velocity(np.zeros(1)), sd[idx]])
-    zeros = np.zeros((1, n))
-    position = np.concatenate([zeros, rec[:, 0, :]])
-    velocity = np.concatenate([zeros, rec[:, 1, :]])
-    friction = np.concatenate([zeros, rec[:, 2, :]])
-    stuck = np.concatenate([np.ones((1, n), dtype=bool), rec[:, 3, :] > 0.5])
-    flows = np.concatenate([np.zeros((1, 3)), flows])
-    elastic, kinetic = stored_energy(chain, base_position, position, velocity)
+    elastic, kinetic = stored_energy(chain, base_position, rec.position, rec.velocity)
+    flows = rec.energy
     energy = EnergyBalance(work=flows[:, 0], elastic=elastic, kinetic=kinetic,
                            friction_dissipation=flows[:, 1], damping_dissipation=flows[:, 2])
     return Result(
         solver="stepper", chain=chain, time=time, base_position=base_position,
-        base_velocity=base_velocity, position=position, velocity=velocity, friction=friction,
-        stuck=stuck, first_slip_time=stepper.first_slip_time,
+        base_velocity=base_velocity, position=rec.position, velocity=rec.velocity,
+        friction=rec.friction, stuck=rec.stuck, first_slip_time=stepper.first_slip_time,
         gross_slip_time=stepper.gross_slip_time, energy=energy,
         stats={"dt": stepper.dt, "theta": stepper.theta, "steps": steps, "record_every": stride,
                "linear_solves": stepper.solves, "backend": stepper.backend},
