@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from fingertip_sensors.frame import FrameLayout
+from fingertip_sensors.frame import TEMPERATURE_COUNTS, FrameLayout
 
 WRENCH_FIELDS: tuple[str, ...] = ("force.x", "force.y", "force.z", "torque.x", "torque.y", "torque.z")
 
@@ -112,6 +112,19 @@ class Calibration:
             for key, values in (("zero_drift", t.zero_drift), ("span_drift", t.span_drift)):
                 if len(values) != len(self.outputs) or not all(math.isfinite(v) for v in values):
                     raise self._fail(f"temperature.{key}", f"must be {len(self.outputs)} finite values")
+            # Compensation divides by 1 + s (T - T_ref): it must stay positive for every reading
+            # a codec can deliver, or one odd temperature sample would divide by zero (or flip
+            # the sign of the force) in the reader thread.
+            lo, hi = sorted(t.celsius(c) for c in TEMPERATURE_COUNTS)
+            for i, s in enumerate(t.span_drift):
+                worst = min(1.0 + s * (lo - t.reference), 1.0 + s * (hi - t.reference))
+                if not worst > 0.0:
+                    at = lo if 1.0 + s * (lo - t.reference) == worst else hi
+                    raise self._fail(
+                        f"temperature.span_drift[{i}]",
+                        f"{s!r} 1/K makes the span factor 1 + s (T - {t.reference:g} degC) = {worst:.3g} "
+                        f"at T = {at:.4g} degC, inside the readable range [{lo:.4g}, {hi:.4g}] degC; "
+                        "allowed: > 0 over that range")
 
     def celsius(self, temperature_counts: int | None) -> float | None:
         if self.temperature is None or temperature_counts is None:

@@ -5,7 +5,7 @@
     SEQ,C0,C1,...,Cn-1[,T]\\r\\n
 
 ``SEQ``: sample counter 0..65535 in decimal. ``Ci``: signed decimal counts. ``T``: signed decimal
-temperature counts when the layout carries one. ``\\r`` is optional. The format has no check
+temperature counts (int16) when the layout carries one. ``\\r`` is optional. The format has no check
 field: a corrupted digit that still parses cannot be detected (choose ``dle`` or ``hexline`` where
 the source can send them). Lines are capped at 128 characters.
 """
@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import re
 
-from fingertip_sensors.frame import CodecStats, FrameLayout, RawFrame
+from fingertip_sensors.frame import TEMPERATURE_COUNTS, CodecStats, FrameLayout, RawFrame
 
 _MAX_LINE = 128
 _COUNT_LIMIT = 1 << 31
+_TEMP_MIN, _TEMP_MAX = TEMPERATURE_COUNTS
 
 
 class CsvEncoder:
@@ -39,6 +40,8 @@ class CsvEncoder:
         for value in values[1:]:
             if not -_COUNT_LIMIT <= value < _COUNT_LIMIT:
                 raise ValueError(f"count {value} does not fit int32")
+        if self._layout.with_temperature and not _TEMP_MIN <= values[-1] <= _TEMP_MAX:
+            raise ValueError(f"temperature {values[-1]} does not fit int16 ({_TEMP_MIN}..{_TEMP_MAX})")
         return (",".join(str(v) for v in values) + "\r\n").encode("ascii")
 
 
@@ -97,7 +100,12 @@ class CsvDecoder:
             stats.malformed += 1
             stats.discard(len(line), lost_framing=False)
             return None
-        counts = tuple(values[1 : 1 + self._layout.channels])
         temperature = values[-1] if self._layout.with_temperature else None
+        if temperature is not None and not _TEMP_MIN <= temperature <= _TEMP_MAX:
+            # Beyond any reading a calibration's temperature terms were checked for.
+            stats.malformed += 1
+            stats.discard(len(line), lost_framing=False)
+            return None
+        counts = tuple(values[1 : 1 + self._layout.channels])
         stats.good_frame()
         return RawFrame(values[0], counts, temperature)

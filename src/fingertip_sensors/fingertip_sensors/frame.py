@@ -24,6 +24,10 @@ class RawFrame(NamedTuple):
 STATUS_OVERLOAD = 0x01
 """Status bit a device sets when its A/D converter clipped on this sample."""
 
+TEMPERATURE_COUNTS = (-(1 << 15), (1 << 15) - 1)
+"""Range of a raw temperature reading in every codec: a 16-bit two's complement count. A
+calibration's temperature terms are checked over all of it, so no reading can upset them."""
+
 
 @dataclass(frozen=True, slots=True)
 class FrameLayout:

@@ -15,13 +15,12 @@ import re
 from functools import reduce
 from operator import xor
 
-from fingertip_sensors.frame import CodecStats, FrameLayout, RawFrame
+from fingertip_sensors.frame import TEMPERATURE_COUNTS, CodecStats, FrameLayout, RawFrame
 
 _COUNT_BITS = 24
 _COUNT_MIN = -(1 << (_COUNT_BITS - 1))
 _COUNT_MAX = (1 << (_COUNT_BITS - 1)) - 1
-_TEMP_MIN = -(1 << 15)
-_TEMP_MAX = (1 << 15) - 1
+_TEMP_MIN, _TEMP_MAX = TEMPERATURE_COUNTS
 _COUNT_SIGN = 1 << (_COUNT_BITS - 1)
 _TEMP_SIGN = 1 << 15
 _START = 0x24  # '$'

@@ -46,20 +46,20 @@ def test_temperature_compensation_inverts() -> None:
         "offset": 0.0,
         "reference": 25.0,
         "zero_drift": [0.1, 0.0],
-        "span_drift": [0.01, 0.0],
+        "span_drift": [0.002, 0.0],
     }
     cal = calibration_from_dict(_doc(offset=[0, 0], scale=[0.001, 0.001], temperature=temperature))
     counts, t_counts = cal.to_counts([0.2, 0.3], celsius=35.0)
     assert t_counts == 3500
     assert cal.celsius(t_counts) == pytest.approx(35.0)
-    # At 35 degC the raw reading is (0.2 * 1.1 + 0.1 * 10) = 1.22 N: clipped by the A/D at 1000 counts.
+    # At 35 degC the raw reading is (0.2 * 1.02 + 0.1 * 10) = 1.204 N: clipped by the A/D at 1000 counts.
     assert counts == (1000, 300)
     counts, t_counts = cal.to_counts([0.1, 0.3], celsius=30.0)
-    assert counts == (605, 300)  # 0.1 * 1.05 + 0.1 * 5 = 0.605 N
+    assert counts == (601, 300)  # 0.1 * 1.01 + 0.1 * 5 = 0.601 N
     si = cal.to_si(counts, t_counts)
     assert si == pytest.approx((0.1, 0.3), abs=1e-3)
     # Without the temperature reading the same counts would read uncompensated.
-    assert cal.to_si(counts)[0] == pytest.approx(0.605)
+    assert cal.to_si(counts)[0] == pytest.approx(0.601)
 
 
 @settings(max_examples=100, deadline=None)
@@ -100,6 +100,9 @@ def test_saturation_by_rated_range_and_by_adc_clipping() -> None:
         ({"offset": "zero"}, "offset"),
         ({"temperature": {"scale": 0.0, "zero_drift": [0, 0], "span_drift": [0, 0]}}, "temperature.scale"),
         ({"temperature": {"scale": 1.0, "zero_drift": [0], "span_drift": [0, 0]}}, "temperature.zero_drift"),
+        # 16-bit readings at 0.01 degC span [-327.68, 327.67] degC: 1 + 0.01 (T - 25) reaches 0.
+        ({"temperature": {"scale": 0.01, "zero_drift": [0, 0], "span_drift": [0.0, 0.01]}},
+         r"temperature\.span_drift\[1\]: 0\.01 1/K .* = -2\.53 at T = -327\.7 degC"),
     ],
 )
 def test_bad_calibration_names_key(changes: dict[str, Any], message: str) -> None:
