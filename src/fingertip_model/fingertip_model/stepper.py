@@ -29,9 +29,10 @@ partition, which is checked for consistency. Warm started from the previous step
 a step usually takes 1-2 solves.
 
 Cost: A is constant for a fixed dt, so it is formed once, and the Thomas factors of the current
-partition are kept between steps; the common step, which keeps its partition, is then four
-O(n) loops without a division (b fused with the forward sweep, the back sweep, the check of
-the friction law, the state and energy update). A sticking end splits the chain into
+partition (with each row's limit rho and signed limit rho s) are kept between steps; the common
+step, which keeps its partition, is then three O(n) loops without a division (b fused with the
+forward sweep, the back sweep fused with the check of the friction law, the state and energy
+update). A sticking end splits the chain into
 independent segments, so a pivot refactors and re-solves only the segments it touches: the
 result is bitwise that of a full re-solve, at O(segment) cost.
 
@@ -90,18 +91,22 @@ class ChainLike(Protocol):
     def mu_k(self) -> float: ...
 
 
-# Rows of the packed arrays the kernel works on (few arguments keep numba's dispatch cheap).
-# The kernel indexes them as 2-D arrays (``x[_X_U, i]``) rather than through row views: in
-# numba every view takes and drops a reference, a fixed cost per step that dominated small
+# Fields of the packed arrays the kernel works on (few arguments keep numba's dispatch cheap).
+# x, par and work are end-major, ``x[i, _X_U]``: a loop then needs one base pointer per array
+# rather than one per field (with a pointer per field, the loops that read ten or more fields
+# spilled them out of the registers and reloaded them every row), and an end's
+# fields share a cache line. The kernel indexes them as 2-D arrays rather than through views:
+# in numba every view takes and drops a reference, a fixed cost per step that dominated small
 # chains.
 # x: the state the caller sees.
 _X_U, _X_V, _X_F, _X_FIRST = 0, 1, 2, 3
-# par: the chain, plus what is constant for a fixed dt and theta (A's diagonal and
-# off-diagonal, the friction impulse limits dt mu F_n), computed once at construction.
-_P_M, _P_KB, _P_CB, _P_CL, _P_LS, _P_LK, _P_DIAG, _P_OFF, _P_RS, _P_RK = range(10)
-# ... and the products the step used to form per row: (1 - theta) c_l, dt c_b, dt c_l (the
-# kernel's expressions multiply left to right, so these leave every result bitwise the same).
-_P_CLV, _P_DTCB, _P_DTCL = 10, 11, 12
+# par: the chain, plus what is constant for a fixed dt and theta, computed once at
+# construction: the products the step used to form per row, (1 - theta) c_l, dt c_b, dt c_l
+# (the kernel's expressions multiply left to right, so these leave every result bitwise the
+# same), A's diagonal and off-diagonal, the friction impulse limits dt mu F_n. The fields the
+# update and forward loop reads come first, then those of the check.
+_P_KB, _P_CB, _P_M, _P_DTCB, _P_DTCL, _P_CLV, _P_DIAG, _P_OFF = range(8)
+_P_LS, _P_LK, _P_RS, _P_RK, _P_CL = 8, 9, 10, 11, 12
 _N_PAR = 13
 # state (int64): the partition (-1/+1 slipping towards -x/+x, 0 sticking); the partition at
 # the start of the step and the mu_s promotion flag (valid for rows in the touched list);
@@ -116,11 +121,14 @@ _S_KS, _S_DT, _S_TH, _S_S0, _S_S1, _S_SD0, _S_SD1, _S_T1, _S_GROSS = range(9)
 # Accumulated energy [J]: work of the base, friction and damping dissipation.
 _S_WORK, _S_DFRIC, _S_DDAMP = 9, 10, 11
 _N_SCALARS = 12
-# work: b, the solution w (the forward sweep's dp first), the impulse limits rho of this step,
-# the impulse b - A w, and the Thomas factors of the current partition: g = 1 / pivot,
-# e = (lower coupling) * g, cp = (upper coupling) * g, all zero on sticking rows.
-_W_B, _W_W, _W_RHO, _W_IMP, _W_G, _W_E, _W_CP = range(7)
-_N_WORK = 7
+# work: b, the solution w (the forward sweep's dp first), the impulse b - A w, the Thomas
+# factors of the current partition (g = 1 / pivot, e = (lower coupling) * g, all zero on
+# sticking rows), rho times the slip direction (0 on sticking rows: the forward sweep's
+# right-hand side term), the impulse limits rho (those of the current partition between steps;
+# a step's mu_s promotions raise them until its end) and the factor cp = (upper coupling) * g
+# (zero on sticking rows), which only the back sweep reads.
+_W_B, _W_W, _W_IMP, _W_G, _W_E, _W_RSIG, _W_RHO, _W_CP = range(8)
+_N_WORK = 8
 
 
 def _violates(st: int, impulse: float, rho: float, w: float, diag: float, tol: float) -> int:  # noqa: PLR0917
@@ -161,17 +169,17 @@ def _solve_segment(j: int, state: IntArray, stamp: int, par: FloatArray,
             ci = 0.0
             dp = 0.0
         else:
-            a = par[_P_OFF, i - 1] if (i > 0 and state[_I_ST, i - 1] != 0) else 0.0
-            c = par[_P_OFF, i] if (i < n - 1 and state[_I_ST, i + 1] != 0) else 0.0
-            den = par[_P_DIAG, i] - a * cp_prev if a != 0.0 else par[_P_DIAG, i]
+            a = par[i - 1, _P_OFF] if (i > 0 and state[_I_ST, i - 1] != 0) else 0.0
+            c = par[i, _P_OFF] if (i < n - 1 and state[_I_ST, i + 1] != 0) else 0.0
+            den = par[i, _P_DIAG] - a * cp_prev if a != 0.0 else par[i, _P_DIAG]
             gi = 1.0 / den
             ei = a * gi
             ci = c * gi
-            dp = (work[_W_B, i] - work[_W_RHO, i] * si) * gi - ei * dp
-        work[_W_G, i] = gi
-        work[_W_E, i] = ei
-        work[_W_CP, i] = ci
-        work[_W_W, i] = dp
+            dp = (work[i, _W_B] - work[i, _W_RHO] * si) * gi - ei * dp
+        work[i, _W_G] = gi
+        work[i, _W_E] = ei
+        work[i, _W_CP] = ci
+        work[i, _W_W] = dp
         cp_prev = ci
         if i == n - 1 or (state[_I_ST, i + 1] == 0 and abs(state[_I_MARK, i + 1]) != stamp):
             break
@@ -179,8 +187,8 @@ def _solve_segment(j: int, state: IntArray, stamp: int, par: FloatArray,
     hi = i
     w_next = 0.0
     for k in range(hi, lo - 1, -1):
-        wk = 0.0 if state[_I_ST, k] == 0 else work[_W_W, k] - work[_W_CP, k] * w_next
-        work[_W_W, k] = wk
+        wk = 0.0 if state[_I_ST, k] == 0 else work[k, _W_W] - work[k, _W_CP] * w_next
+        work[k, _W_W] = wk
         w_next = wk
     return lo, hi
 
@@ -208,15 +216,15 @@ def _resolve_pending(  # noqa: PLR0917 - numba helper on the packed rows
     for q in range(nseg):
         for i in range(max(state[_I_LO, q] - 1, 0), min(state[_I_HI, q] + 1, n - 1) + 1):
             # The impulse b - A w and the friction law, as in the step's back sweep.
-            wi = work[_W_W, i]
-            aw = par[_P_DIAG, i] * wi
+            wi = work[i, _W_W]
+            aw = par[i, _P_DIAG] * wi
             if i > 0:
-                aw += par[_P_OFF, i - 1] * work[_W_W, i - 1]
+                aw += par[i - 1, _P_OFF] * work[i - 1, _W_W]
             if i < n - 1:
-                aw += par[_P_OFF, i] * work[_W_W, i + 1]
-            r = work[_W_B, i] - aw
-            work[_W_IMP, i] = r
-            new = _violates(state[_I_ST, i], r, work[_W_RHO, i], wi, par[_P_DIAG, i], tol)
+                aw += par[i, _P_OFF] * work[i + 1, _W_W]
+            r = work[i, _W_B] - aw
+            work[i, _W_IMP] = r
+            new = _violates(state[_I_ST, i], r, work[i, _W_RHO], wi, par[i, _P_DIAG], tol)
             old = state[_I_VIOL, i]
             if new != old:
                 nviol += new - old
@@ -239,10 +247,10 @@ def _record(  # noqa: PLR0917 - numba helper on the packed rows
     velocity: FloatArray, friction: FloatArray, stuck: BoolArray, flows: FloatArray,
 ) -> None:
     """Write the current state into row j of the caller's record arrays."""
-    for i in range(x.shape[1]):
-        position[j, i] = x[_X_U, i]
-        velocity[j, i] = x[_X_V, i]
-        friction[j, i] = x[_X_F, i]
+    for i in range(x.shape[0]):
+        position[j, i] = x[i, _X_U]
+        velocity[j, i] = x[i, _X_V]
+        friction[j, i] = x[i, _X_F]
         stuck[j, i] = state[_I_ST, i] == 0
     flows[j, 0] = sc[_S_WORK]
     flows[j, 1] = sc[_S_DFRIC]
@@ -250,43 +258,41 @@ def _record(  # noqa: PLR0917 - numba helper on the packed rows
 
 
 def _back_and_check(state: IntArray, par: FloatArray, work: FloatArray, tol: float) -> int:
-    """Back sweep of the cached factorisation, then every row's impulse and friction-law check.
+    """Back sweep of the cached factorisation, with every row's impulse and friction-law check.
 
-    Sets the violation flags of all rows, lists the violating rows in ``state[_I_VLIST]`` and
-    returns how many there are. The back sweep is a recurrence only through slipping rows;
-    the check is a loop of its own (fused into the sweep it ran slower). A function of its
-    own too: written out in the step loop with everything else, the two loops compiled to
-    slower code (measured: 18 -> 14 ns per end and step at n = 10001), which outweighs the
-    ~20 ns a call costs per step.
+    Lists the violating rows in ``state[_I_VLIST]`` (from the last row down), sets their
+    violation flags and returns how many there are. The flags of all other rows are left as
+    they are: zero, as every step ends with no violation. The back sweep is a recurrence
+    (through slipping rows) whose latency bounds the loop, so the check of row k runs in the
+    iteration that solves row k - 1, the last it needs, where it costs little more than the
+    recurrence's wait. A function of its own: written out in the step loop with everything
+    else, the loops compiled to slower code, which outweighs the ~20 ns a call costs per step.
     """
     n = state.shape[1]
-    w1 = 0.0  # w_{i+1}
-    for i in range(n - 1, -1, -1):
-        wi = 0.0
-        if state[_I_ST, i] != 0:
-            wi = work[_W_W, i] - work[_W_CP, i] * w1
-        work[_W_W, i] = wi
-        w1 = wi
     nlist = 0
-    w_prev = 0.0  # w_{i-1}
-    wi = work[_W_W, 0]
-    for i in range(n):
-        aw = par[_P_DIAG, i] * wi
-        w_next = 0.0
-        if i > 0:
-            aw += par[_P_OFF, i - 1] * w_prev
-        if i < n - 1:
-            w_next = work[_W_W, i + 1]
-            aw += par[_P_OFF, i] * w_next
-        r = work[_W_B, i] - aw
-        work[_W_IMP, i] = r
-        flag = _violates(state[_I_ST, i], r, work[_W_RHO, i], wi, par[_P_DIAG, i], tol)
-        state[_I_VIOL, i] = flag
-        if flag:
-            state[_I_VLIST, nlist] = i
+    w_next = 0.0  # w_{k+1}
+    wk = 0.0
+    if state[_I_ST, n - 1] != 0:
+        wk = work[n - 1, _W_W] - work[n - 1, _W_CP] * w_next
+    work[n - 1, _W_W] = wk
+    for k in range(n - 1, -1, -1):
+        aw = par[k, _P_DIAG] * wk
+        w_prev = 0.0
+        if k > 0:
+            if state[_I_ST, k - 1] != 0:
+                w_prev = work[k - 1, _W_W] - work[k - 1, _W_CP] * wk
+            work[k - 1, _W_W] = w_prev
+            aw += par[k - 1, _P_OFF] * w_prev
+        if k < n - 1:
+            aw += par[k, _P_OFF] * w_next
+        r = work[k, _W_B] - aw
+        work[k, _W_IMP] = r
+        if _violates(state[_I_ST, k], r, work[k, _W_RHO], wk, par[k, _P_DIAG], tol):
+            state[_I_VIOL, k] = 1
+            state[_I_VLIST, nlist] = k
             nlist += 1
-        w_prev = wi
-        wi = w_next
+        w_next = wk
+        wk = w_prev
     return nlist
 
 
@@ -314,13 +320,13 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
 
     The common step keeps its partition: one loop builds b and runs the forward sweep with the
     cached factors (no division), ``_back_and_check`` runs the back sweep and checks the
-    friction law, one loop updates the state and the energy flows. Pivots re-solve only the
+    friction law in one loop, one loop updates the state and the energy flows. Pivots re-solve only the
     segments they touch (``_resolve_pending``).
     The rest of the step is written out inside the loop rather than called: a numba call
     takes and drops a reference to every array argument, a fixed cost per step that
     dominated small chains.
     """
-    n = x.shape[1]
+    n = x.shape[0]
     n_rec = position.shape[0]
     if n_rec > 0:
         _record(0, x, state, sc, position, velocity, friction, stuck, flows)
@@ -328,6 +334,16 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
     j = 1
     last = drive.shape[1] - 1
     to_record = stride
+    ks = sc[_S_KS]
+    dt = sc[_S_DT]
+    theta = sc[_S_TH]
+    # For theta = 1 (backward Euler, the default) the terms in (1 - theta) vanish: ``full``
+    # false skips them (adding an exact zero changes no value but the sign of a zero).
+    full = theta != 1.0
+    c_u = theta * (1.0 - theta) * dt
+    c_v = 1.0 - theta
+    th_dt = theta * dt
+    inv_dt = 1.0 / dt
     for step in range(drive.shape[1]):
         sc[_S_S0] = sc[_S_S1]
         sc[_S_SD0] = sc[_S_SD1]
@@ -335,56 +351,43 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
         sc[_S_SD1] = drive[1, step]
         # t0 + (steps so far) dt, the same float whether the steps come one or many per call.
         sc[_S_T1] = t0 + (steps_done + step + 1) * sc[_S_DT]
-        ks = sc[_S_KS]
-        dt = sc[_S_DT]
-        theta = sc[_S_TH]
         s_th = theta * sc[_S_S1] + (1.0 - theta) * sc[_S_S0]
         sd_th = theta * sc[_S_SD1] + (1.0 - theta) * sc[_S_SD0]
-        # b = M V + dt [ -K (u + theta (1 - theta) dt V) + K_b s_th - (1 - theta) C V + c_b sd_th ],
-        # fused with the forward sweep of the cached factorisation (dp goes to w). Each end's
-        # u + theta (1 - theta) dt V is formed once and carried to its neighbour, and so is
-        # each link's force: the left link's term of end i + 1 is exactly minus the right
-        # link's term of end i (negation commutes with IEEE rounding), so it is formed once.
-        # For theta = 1 (backward Euler, the default) the terms in (1 - theta) vanish: ``full``
-        # false skips them (adding an exact zero changes no value but the sign of a zero).
-        full = theta != 1.0
-        c_u = theta * (1.0 - theta) * dt
-        c_v = 1.0 - theta
+        # b = M V + dt [ -K (u + theta (1 - theta) dt V) + K_b s_th - (1 - theta) C V
+        # + c_b sd_th ], fused with the forward sweep of the cached factorisation (dp goes
+        # to w). Each end's u + theta (1 - theta) dt V is formed once and carried to its
+        # neighbour, and so is each link's force: the left link's term of end i + 1 is
+        # exactly minus the right link's term of end i (negation commutes with IEEE
+        # rounding), so it is formed once. On sticking rows g = e = 0, so dp is a zero
+        # there without a branch (its sign is never read: the back sweep writes w = 0).
         bmax = 0.0
         rmax = 0.0
         dp = 0.0
         link = 0.0
-        uth = x[_X_U, 0]
+        uth = x[0, _X_U]
         if full:
-            uth += c_u * x[_X_V, 0]
+            uth += c_u * x[0, _X_V]
         for i in range(n):
-            vi = x[_X_V, i]
+            vi = x[i, _X_V]
             sdr = sd_th - c_v * vi if full else sd_th
-            fi = par[_P_KB, i] * (s_th - uth) + par[_P_CB, i] * sdr
+            fi = par[i, _P_KB] * (s_th - uth) + par[i, _P_CB] * sdr
             if i > 0:
                 fi -= link
             uth_next = 0.0
             if i < n - 1:
-                uth_next = x[_X_U, i + 1]
+                uth_next = x[i + 1, _X_U]
                 if full:
-                    uth_next += c_u * x[_X_V, i + 1]
+                    uth_next += c_u * x[i + 1, _X_V]
                 link = ks * (uth_next - uth)
                 if full:
-                    link += par[_P_CLV, i] * (x[_X_V, i + 1] - vi)
+                    link += par[i, _P_CLV] * (x[i + 1, _X_V] - vi)
                 fi += link
-            bi = par[_P_M, i] * vi + dt * fi
-            work[_W_B, i] = bi
-            si = state[_I_ST, i]
-            if si == 0:
-                ri = par[_P_RS, i]
-                dp = 0.0
-            else:
-                ri = par[_P_RK, i]
-                dp = (bi - ri * si) * work[_W_G, i] - work[_W_E, i] * dp
-            work[_W_RHO, i] = ri
-            work[_W_W, i] = dp
+            bi = par[i, _P_M] * vi + dt * fi
+            work[i, _W_B] = bi
+            dp = (bi - work[i, _W_RSIG]) * work[i, _W_G] - work[i, _W_E] * dp
+            work[i, _W_W] = dp
             bmax = max(bmax, abs(bi))
-            rmax = max(rmax, ri)
+            rmax = max(rmax, work[i, _W_RHO])
             uth = uth_next
         # Violations below this impulse are round-off: the partition is then consistent.
         tol = 1e-12 * (bmax + rmax) + 1e-300
@@ -395,12 +398,14 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
         isc[_K_STEP] += 1
         step_stamp = isc[_K_STEP]
         ntouch = 0
+        failed = False
         while True:
             best = n + 1
             fails = 0
             while nviol > 0:
                 if solves >= max_solves:
-                    return -(1 + step)
+                    failed = True
+                    break
                 # Block pivots while the number of violations falls, then single least-index
                 # pivots (Judice-Pires), which cannot cycle for a P-matrix.
                 if nviol < best:
@@ -432,12 +437,14 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
                         state[_I_TLIST, ntouch] = i
                         ntouch += 1
                     if state[_I_ST, i] == 0:
-                        state[_I_ST, i] = 1 if work[_W_IMP, i] - work[_W_RHO, i] > tol else -1
+                        state[_I_ST, i] = 1 if work[i, _W_IMP] - work[i, _W_RHO] > tol else -1
                     else:
                         state[_I_ST, i] = 0
                     state[_I_MARK, i] = stamp
                 nviol, nlist = _resolve_pending(nflip, state, stamp, par, work, tol, nviol, nlist)
                 solves += 1
+            if failed:
+                break
             # Static friction for slipping ends that stopped or reversed within the step: only
             # ends flipped in this step can qualify.
             isc[_K_BATCH] += 1
@@ -447,9 +454,9 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
                 i = state[_I_TLIST, q]
                 p = state[_I_PREV, i]
                 if (p != 0 and state[_I_PROM, i] == 0 and state[_I_ST, i] != p
-                        and par[_P_LS, i] > par[_P_LK, i]):
+                        and par[i, _P_LS] > par[i, _P_LK]):
                     state[_I_PROM, i] = 1
-                    work[_W_RHO, i] = par[_P_RS, i]
+                    work[i, _W_RHO] = par[i, _P_RS]
                     state[_I_MARK, i] = stamp
                     state[_I_VLIST, npro] = i
                     npro += 1
@@ -459,42 +466,60 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
             # and the re-check starts a new list (empty) over them once they have been read.
             nviol, nlist = _resolve_pending(npro, state, stamp, par, work, tol, 0, 0)
             solves += 1
+        # Only the rows flipped in this step can have changed partition: they get the limits of
+        # their new partition back (undoing the step's mu_s promotions), and they are the only
+        # ones that can slip for the first time.
+        t1 = sc[_S_T1]
+        unslipped = isc[_K_UNSLIPPED]
+        for q in range(ntouch):
+            i = state[_I_TLIST, q]
+            si = state[_I_ST, i]
+            ri = par[i, _P_RS] if si == 0 else par[i, _P_RK]
+            work[i, _W_RHO] = ri
+            work[i, _W_RSIG] = ri * si
+            if si != 0 and math.isnan(x[i, _X_FIRST]):
+                x[i, _X_FIRST] = t1
+                unslipped -= 1
+        isc[_K_UNSLIPPED] = unslipped
+        if failed:
+            # The flags must be zero on entry to the next step (see _back_and_check).
+            for q in range(nlist):
+                state[_I_VIOL, state[_I_VLIST, q]] = 0
+            return -(1 + step)
+        # Every stride-th step, and the last one (so a thinned record still ends at the end);
+        # counted down, as a modulo would cost an integer division per step.
+        to_record -= 1
+        if to_record == 0:
+            to_record = stride
+        record = (to_record == stride or step == last) and j < n_rec
         # The state update and the energy flows in one pass. The theta-point velocity of the next
         # end is formed once and carried (the link damping needs both ends').
-        t1 = sc[_S_T1]
         ds = sc[_S_S1] - sc[_S_S0]
-        inv_dt = 1.0 / dt
-        th_dt = theta * dt
         d_work = 0.0
         dfric = 0.0
         ddamp = 0.0
         ddamp_links = 0.0  # its own sum: one dependent add per row and sum, not two
-        unslipped = isc[_K_UNSLIPPED]
-        vth = (1.0 - theta) * x[_X_V, 0] + theta * work[_W_W, 0] if full else work[_W_W, 0]
+        vth = (1.0 - theta) * x[0, _X_V] + theta * work[0, _W_W] if full else work[0, _W_W]
         for i in range(n):
             vth_next = 0.0
             if i < n - 1:
-                vth_next = work[_W_W, i + 1]
+                vth_next = work[i + 1, _W_W]
                 if full:
-                    vth_next = (1.0 - theta) * x[_X_V, i + 1] + theta * vth_next
-            uth = x[_X_U, i] + th_dt * vth
+                    vth_next = (1.0 - theta) * x[i + 1, _X_V] + theta * vth_next
+            uth = x[i, _X_U] + th_dt * vth
             rel = sd_th - vth
-            dtcb = par[_P_DTCB, i]
-            d_work += ds * par[_P_KB, i] * (s_th - uth) + dtcb * rel * sd_th
+            dtcb = par[i, _P_DTCB]
+            d_work += ds * par[i, _P_KB] * (s_th - uth) + dtcb * rel * sd_th
             ddamp += dtcb * rel * rel
             if i < n - 1:
                 dv = vth_next - vth
-                ddamp_links += par[_P_DTCL, i] * dv * dv
-            imp = work[_W_IMP, i]
+                ddamp_links += par[i, _P_DTCL] * dv * dv
+            imp = work[i, _W_IMP]
             dfric += imp * vth
-            x[_X_U, i] += dt * vth
-            x[_X_V, i] = work[_W_W, i]
-            x[_X_F, i] = imp * inv_dt
-            if unslipped > 0 and state[_I_ST, i] != 0 and math.isnan(x[_X_FIRST, i]):
-                x[_X_FIRST, i] = t1
-                unslipped -= 1
+            x[i, _X_U] += dt * vth
+            x[i, _X_V] = work[i, _W_W]
+            x[i, _X_F] = imp * inv_dt
             vth = vth_next
-        isc[_K_UNSLIPPED] = unslipped
         sc[_S_WORK] += d_work
         sc[_S_DFRIC] += dfric
         sc[_S_DDAMP] += ddamp + ddamp_links
@@ -502,17 +527,12 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
             # t_A as result.gross_slip_time defines it: the last end's first slip.
             sc[_S_GROSS] = t1
         total += solves
-        # Every stride-th step, and the last one (so a thinned record still ends at the end);
-        # counted down, as a modulo would cost an integer division per step.
-        to_record -= 1
-        if to_record == 0:
-            to_record = stride
-        if (to_record == stride or step == last) and j < n_rec:
+        if record:
             # As _record, written out for the same reason as the step.
             for i in range(n):
-                position[j, i] = x[_X_U, i]
-                velocity[j, i] = x[_X_V, i]
-                friction[j, i] = x[_X_F, i]
+                position[j, i] = x[i, _X_U]
+                velocity[j, i] = x[i, _X_V]
+                friction[j, i] = x[i, _X_F]
                 stuck[j, i] = state[_I_ST, i] == 0
             flows[j, 0] = sc[_S_WORK]
             flows[j, 1] = sc[_S_DFRIC]
@@ -610,41 +630,43 @@ class OnlineStepper:
             raise ValueError("chain needs masses >= 0 and bending stiffnesses > 0")
         fn = np.asarray(chain.normal_force, dtype=f64)
         self.rest_position = np.array(chain.rest_position, dtype=f64)
-        self._x = np.zeros((4, n))
-        self._x[_X_FIRST] = np.nan
+        self._x = np.zeros((n, 4))
+        self._x[:, _X_FIRST] = np.nan
         # The initial partition is all sticking, whose factors (work's g, e, cp) are zero.
         self._state = np.zeros((_N_STATE, n), dtype=np.int64)
         self._isc = np.zeros(_N_ISC, dtype=np.int64)
         self._isc[_K_UNSLIPPED] = n
         ks = float(chain.link_stiffness)
-        par = np.zeros((_N_PAR, n))
-        par[_P_M] = mass
-        par[_P_KB] = kb
-        par[_P_CB] = np.asarray(chain.bending_damping, dtype=f64)
-        par[_P_CL, : n - 1] = np.asarray(chain.link_damping, dtype=f64)
-        par[_P_LS] = float(chain.mu_s) * fn
-        par[_P_LK] = float(chain.mu_k) * fn
+        par = np.zeros((n, _N_PAR))
+        par[:, _P_M] = mass
+        par[:, _P_KB] = kb
+        par[:, _P_CB] = np.asarray(chain.bending_damping, dtype=f64)
+        par[: n - 1, _P_CL] = np.asarray(chain.link_damping, dtype=f64)
+        par[:, _P_LS] = float(chain.mu_s) * fn
+        par[:, _P_LK] = float(chain.mu_k) * fn
         # A = M + theta dt C + theta^2 dt^2 K and rho = dt mu F_n are fixed for a fixed dt and
         # theta: formed once here, with the operations in the order the kernel used to do
         # them per step (so the values are bitwise those).
         th_dt = self.theta * self.dt
         th2_dt2 = th_dt * th_dt
-        cl = par[_P_CL, : n - 1]
-        c_row = par[_P_CB] + 0.0
+        cl = par[: n - 1, _P_CL]
+        c_row = par[:, _P_CB] + 0.0
         c_row[1:] += cl
         c_row[:-1] += cl
         k_row = kb.copy()
         k_row[1:] += ks
         k_row[:-1] += ks
-        par[_P_DIAG] = mass + th_dt * c_row + th2_dt2 * k_row
-        par[_P_OFF, : n - 1] = -(th_dt * cl + th2_dt2 * ks)
-        par[_P_RS] = self.dt * par[_P_LS]
-        par[_P_RK] = self.dt * par[_P_LK]
-        par[_P_CLV] = (1.0 - self.theta) * par[_P_CL]
-        par[_P_DTCB] = self.dt * par[_P_CB]
-        par[_P_DTCL] = self.dt * par[_P_CL]
+        par[:, _P_DIAG] = mass + th_dt * c_row + th2_dt2 * k_row
+        par[: n - 1, _P_OFF] = -(th_dt * cl + th2_dt2 * ks)
+        par[:, _P_RS] = self.dt * par[:, _P_LS]
+        par[:, _P_RK] = self.dt * par[:, _P_LK]
+        par[:, _P_CLV] = (1.0 - self.theta) * par[:, _P_CL]
+        par[:, _P_DTCB] = self.dt * par[:, _P_CB]
+        par[:, _P_DTCL] = self.dt * par[:, _P_CL]
         self._par = par
-        self._work = np.zeros((_N_WORK, n))
+        self._work = np.zeros((n, _N_WORK))
+        # The limits of the initial partition, all sticking (rho = dt mu_s F_n, rho s = 0).
+        self._work[:, _W_RHO] = par[:, _P_RS]
         self._sc = np.zeros(_N_SCALARS)
         self._sc[_S_KS] = ks
         self._sc[_S_DT] = self.dt
@@ -664,7 +686,7 @@ class OnlineStepper:
     # -- state ----------------------------------------------------------------------------
     @property
     def n(self) -> int:
-        return int(self._x.shape[1])
+        return int(self._x.shape[0])
 
     @property
     def time(self) -> float:
@@ -673,16 +695,16 @@ class OnlineStepper:
     @property
     def position(self) -> FloatArray:
         """Displacement of each free end from its rest position [m] (a copy)."""
-        return np.array(self._x[_X_U], dtype=np.float64)
+        return np.array(self._x[:, _X_U], dtype=np.float64)
 
     @property
     def velocity(self) -> FloatArray:
-        return np.array(self._x[_X_V], dtype=np.float64)
+        return np.array(self._x[:, _X_V], dtype=np.float64)
 
     @property
     def friction(self) -> FloatArray:
         """Mean friction force on each end over the last step [N]."""
-        return np.array(self._x[_X_F], dtype=np.float64)
+        return np.array(self._x[:, _X_F], dtype=np.float64)
 
     @property
     def stuck(self) -> npt.NDArray[np.bool_]:
@@ -696,7 +718,7 @@ class OnlineStepper:
     @property
     def first_slip_time(self) -> FloatArray:
         """Time of the end of the step in which each end first slipped [s], NaN if never."""
-        return np.array(self._x[_X_FIRST], dtype=np.float64)
+        return np.array(self._x[:, _X_FIRST], dtype=np.float64)
 
     @property
     def gross_slip_time(self) -> float:

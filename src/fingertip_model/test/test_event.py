@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from fingertip_model.chain import Chain
 from fingertip_model.scene import Scene, load_scene
+from fingertip_model.solvers import event_sweep
 from fingertip_model.solvers.event import EventSolver
 from scipy.optimize import brentq
 
@@ -132,7 +133,7 @@ def test_recorded_trajectory_with_reversal_keeps_coulomb_and_energy() -> None:
 
 
 def test_the_sweeps_skip_bound_never_skips_a_sample_below_tolerance() -> None:
-    # The sweep leaves a constraint unsampled until _safe_times says it could reach zero; that
+    # The sweep leaves a constraint unsampled until safe_times says it could reach zero; that
     # must be a true lower bound of g = a0 + a1 tau + Re(z exp(lam tau)), or an event is missed.
     rng = np.random.default_rng(7)
     for _ in range(200):
@@ -144,7 +145,7 @@ def test_the_sweeps_skip_bound_never_skips_a_sample_below_tolerance() -> None:
         a1 = rng.uniform(-3.0, 1.0, 5)
         tol = np.full(5, 1e-12)
         horizon = 4.0
-        safe = EventSolver._safe_times(a0, a1, z, lam, tol, horizon)
+        safe = event_sweep.safe_times(a0, a1, z, lam, tol, horizon)
         tau = np.linspace(0.0, horizon, 4001)
         g = a0[None, :] + np.multiply.outer(tau, a1) + np.real(np.exp(np.multiply.outer(tau, lam)) @ z.T)
         before = tau[:, None] < safe[None, :]
@@ -162,8 +163,7 @@ def test_the_skip_bound_changes_what_is_sampled_not_what_is_found(
         return solver
 
     fast = run()
-    monkeypatch.setattr(EventSolver, "_safe_times",
-                        staticmethod(lambda a0, *_args: np.zeros_like(a0)))
+    monkeypatch.setattr(EventSolver, "_skip_bound", False)
     dense = run()
     assert fast.stats.samples < dense.stats.samples
     assert fast.stats.segments == dense.stats.segments

@@ -105,21 +105,27 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
     scipy_rows = [r for r in _ok_rows(wp) if r["solver"] in ("radau", "bdf", "lsoda")
                   and math.isfinite(_err(r, "first_slip"))]
     if ev and scipy_rows:
+        # "At equal error": the event solver has one setting, whose first-slip error is far below
+        # every scipy run's, so its cost at any scipy run's error is at most its measured cost.
+        # The comparison that is at (or beyond) equal error for scipy is at scipy's most
+        # accurate run; the looser runs are listed beside it, with what their error is.
         ev_cpu = _cpu(ev[0])
         speedups = [(_cpu(r) / ev_cpu, r["label"], _err(r, "first_slip")) for r in scipy_rows]
         best_scipy = min(scipy_rows, key=lambda r: _err(r, "first_slip"))
         ev_err = _num(ref.get("check", {}).get("max_event_time_error"))
+        at_best = _cpu(best_scipy) / ev_cpu
         worst = min(speedups)
-        met = worst[0] >= 100.0 and ev_err < _err(best_scipy, "first_slip")
+        met = at_best >= 100.0 and ev_err < _err(best_scipy, "first_slip")
         out.append({"target": "event-driven >= 100x faster than scipy solve_ivp at equal first-slip error, "
                               "and reaches errors scipy cannot",
                     "measured": f"event {ev_cpu:.3g} s CPU, first-slip error <= {ev_err:.2g} s (independent "
-                                "check); scipy's smallest first-slip error "
+                                "check); scipy's most accurate run: "
+                                f"{best_scipy['label']}, first-slip error "
                                 f"{_err(best_scipy, 'first_slip'):.3g} s "
-                                f"({best_scipy['label']}, {_cpu(best_scipy):.3g} s): speed-up "
-                                f"{_cpu(best_scipy) / ev_cpu:.3g}x there; smallest speed-up over "
-                                f"all scipy runs "
-                                f"{worst[0]:.3g}x ({worst[1]}, error {worst[2]:.3g} s)",
+                                f"in {_cpu(best_scipy):.3g} s: {at_best:.3g}x there. Every scipy run: "
+                                + ", ".join(f"{lab} {x:.3g}x (error {e:.2g} s)" for x, lab, e in speedups)
+                                + f"; the smallest, {worst[0]:.3g}x, is against a run whose error is "
+                                f"{worst[2] / max(ev_err, 1e-300):.2g} times the event solver's",
                     "met": met})
     else:
         out.append({"target": "event-driven >= 100x faster than scipy", "measured": "not available: "
@@ -515,14 +521,17 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                             for k, v in onl.items()]))
     comp = report.get("compile", {})
     if comp:
-        parts.append(f"\nnumba, fresh interpreter: compile with an empty cache "
-                     f"{_fmt(comp.get('compile_s'))} s, "
-                     f"load from the cache {_fmt(comp.get('cached_s'))} s (backend {comp.get('backend')}). "
-                     "These are excluded from every timing above (warm-up).\n")
+        # Older reports hold the stepper's figures at the top level.
+        kernels = comp if "stepper" in comp else {"stepper": comp}
+        what = "; ".join(f"{name} kernel: compile with an empty cache {_fmt(k.get('compile_s'))} s, "
+                         f"load from the cache {_fmt(k.get('cached_s'))} s"
+                         for name, k in kernels.items())
+        parts.append(f"\nnumba, fresh interpreter, first call on the paper chain: {what}. "
+                     "These are excluded from every timing in this report (warm-up).\n")
     ex = report.get("explicit", {})
     if ex:
         parts.append("\nPer cantilever per step, compiled loops only (stepper: "
-                     "`OnlineStepper.advance`, nothing "
+                     "`OnlineStepper.advance` on a stepper built before the timer starts, nothing "
                      "recorded; floor: `benchmark/floor.py`, semi-implicit Euler with sign friction):\n")
         parts.append(_md_table(["N", "n", "steps", "stepper [ns]", "explicit floor [ns]", "ratio"],
                                [[str(r["N"]), str(r["n"]), str(r["steps"]), _fmt(r["stepper_ns"]),
@@ -535,7 +544,10 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
         parts.append("## Cost growth\n")
         parts.append(f"Chains refined from the paper's fingertip (l0 = dr = dr0 = a / N, mu scaled so slip "
                      f"still happens), a {cg['duration']:g} s drag each; CPU median. Exponent: least-squares "
-                     "slope of log CPU on log n over the points of at least 1 ms.\n")
+                     "slope of log CPU on log n over the chains with n >= 1000 where two of them "
+                     "finished (below that a run's fixed cost is of the order of the work on the "
+                     "ends), else over every point of at least 1 ms; the range is in the "
+                     "targets table.\n")
         if "cost_growth.png" in files:
             parts.append("![cost growth](cost_growth.png)\n")
         ns = sorted({r["N"] for r in cg["rows"]})

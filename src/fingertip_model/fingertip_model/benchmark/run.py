@@ -343,25 +343,39 @@ def _online_cost(cfg: Config) -> dict[str, Any]:
 
 
 def _compile_time(cfg: Config) -> dict[str, Any]:
-    """numba's compile time (empty cache) and cache-load time, each in a fresh interpreter."""
-    code = ("import time; t0=time.process_time(); from fingertip_model.stepper import OnlineStepper;"
-            "from fingertip_model.chain import Chain; from fingertip_model.scene import load_scene;"
-            "c=Chain.from_scene(load_scene('paper')); t1=time.process_time(); s=OnlineStepper(c, 1e-3);"
-            "s.step(2e-6, 2e-3); print(time.process_time()-t1, s.backend)")
+    """numba's compile time (empty cache) and cache-load time, each in a fresh interpreter.
+
+    Two kernels: the online stepper's (``stepper``) and the event solver's sweep (``event``),
+    each timed over its first call on the paper chain.
+    """
+    prelude = ("import time; from fingertip_model.chain import Chain;"
+               "from fingertip_model.scene import load_scene; sc=load_scene('paper');")
+    codes = {
+        "stepper": prelude + ("from fingertip_model.stepper import OnlineStepper;"
+                              "c=Chain.from_scene(sc); t1=time.process_time(); s=OnlineStepper(c, 1e-3);"
+                              "s.step(2e-6, 2e-3); print(time.process_time()-t1, s.backend)"),
+        "event": prelude + ("from fingertip_model.solvers.event import EventSolver;"
+                            "c=Chain.from_scene(sc); t1=time.process_time();"
+                            "EventSolver(c, sc.base_motion(), 0.5).run();"
+                            "print(time.process_time()-t1, 'numba')"),
+    }
     out: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="fingertip-numba-") as tmp:
         # The same empty cache folder twice: the first run compiles into it, the second loads.
-        for key in ("compile_s", "cached_s"):
-            env = {**os.environ, "NUMBA_CACHE_DIR": tmp}
-            proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                                  env=env, timeout=120, check=False)
-            if proc.returncode == 0:
-                value, backend = proc.stdout.split()[-2:]
-                out[key] = float(value)
-                out["backend"] = backend
-            else:
-                out[key] = None
-                out[f"{key}_error"] = (proc.stderr.strip().splitlines() or ["failed"])[-1]
+        for kernel, code in codes.items():
+            entry: dict[str, Any] = {}
+            for key in ("compile_s", "cached_s"):
+                env = {**os.environ, "NUMBA_CACHE_DIR": tmp}
+                proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                      env=env, timeout=120, check=False)
+                if proc.returncode == 0:
+                    value, backend = proc.stdout.split()[-2:]
+                    entry[key] = float(value)
+                    entry["backend"] = backend
+                else:
+                    entry[key] = None
+                    entry[f"{key}_error"] = (proc.stderr.strip().splitlines() or ["failed"])[-1]
+            out[kernel] = entry
     return out
 
 
@@ -405,12 +419,26 @@ def _cost_growth(cfg: Config) -> dict[str, Any]:
             "memory": _memory(cfg, ns, duration, rows)}
 
 
+# The growth exponent is fitted where the cost per end dominates: from this chain size on when
+# at least two such points finished. Below it a run's fixed cost (building the Result, numba's
+# dispatch) is of the same order as the work on the ends, and one disturbed millisecond-long
+# run moved a fit over all points from 0.89 to 0.55.
+_GROWTH_FIT_MIN_N = 1000
+
+
 def _exponents(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Least-squares slope of log CPU against log n, per solver (points with CPU >= 1 ms)."""
+    """Least-squares slope of log CPU against log n, per solver.
+
+    Over the points with n >= _GROWTH_FIT_MIN_N when there are two, else over every point
+    with CPU >= 1 ms.
+    """
     out: dict[str, Any] = {}
     for solver in sorted({r["solver"] for r in rows}):
         pts = [(r["n"], r["cpu"]["median_s"]) for r in rows
                if r["solver"] == solver and r.get("status") == "ok" and r["cpu"]["median_s"] >= 1e-3]
+        large = [p for p in pts if p[0] >= _GROWTH_FIT_MIN_N]
+        if len(large) >= 2:
+            pts = large
         if len(pts) < 2:
             out[solver] = {"exponent": None, "points": len(pts)}
             continue
@@ -444,7 +472,8 @@ def _explicit_comparison(cfg: Config) -> dict[str, Any]:
     """Stepper vs a compiled explicit step, per cantilever per step, in the compiled loops.
 
     The stepper runs ``OnlineStepper.advance`` (one compiled call for all steps, nothing
-    recorded but the last step); the floor is ``benchmark/floor.py``. The naive scheme is
+    recorded but the last step) on a stepper built before the timer starts; the floor is
+    ``benchmark/floor.py``, timed the same way (its loop only). The naive scheme is
     timed through ``simulate`` on the paper chain only: at large n its set-up computes a dense
     eigenvalue problem (O(n^3)) that would swamp the per-step figure.
     """
@@ -459,8 +488,14 @@ def _explicit_comparison(cfg: Config) -> dict[str, Any]:
         t = (np.arange(steps) + 1) * 1e-3
         s, sd = motion.position(t), motion.velocity(t)
 
-        def run_stepper(c: Chain = chain, a: np.ndarray = s, b: np.ndarray = sd, k: int = steps) -> None:
-            OnlineStepper(c, 1e-3).advance(a, b, record_every=k)
+        # Each timed run steps a stepper built beforehand: the floor times its loop alone too, and
+        # building (forming A, the first factorisation: 0.2 ms at n = 13, 1.2 ms at n = 10001)
+        # is not a per-step cost.
+        fresh = [OnlineStepper(chain, 1e-3) for _ in range(7)]
+
+        def run_stepper(a: np.ndarray = s, b: np.ndarray = sd, k: int = steps,
+                        pool: list[OnlineStepper] = fresh) -> None:
+            pool.pop().advance(a, b, record_every=k)
 
         timing, _ = harness.time_cpu(run_stepper, repeats=5, budget_s=3.0)
         floor = explicit_floor_ns(n, steps)
