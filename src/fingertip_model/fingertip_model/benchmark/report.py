@@ -448,9 +448,9 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
     parts.append("- Timing: process CPU time (`time.process_time`), median of up to 5 runs after "
                  "one excluded "
                  "warm-up run (fewer when a run is slow: the runs are listed in results.json). The machine "
-                 "is **shared** (2 cores; other engineers' tests ran at the same time), so wall time is "
-                 "meaningless here and CPU time carries some noise from cache and memory contention. BLAS "
-                 "threads are pinned to 1.")
+                 "can be **shared** (2 cores; the load average at the start is above), so CPU time, not "
+                 "wall time, is what is reported, and it carries some noise from cache and memory "
+                 "contention when other work runs. BLAS threads are pinned to 1.")
     s = report["scene"]
     parts.append(f"- Scene: the shipped paper scene (r = {s['radius']:g} m, d_n = {s['depth']:g} m, "
                  f"l0 = {s['l0']:g} m, E = {s['youngs_modulus']:g} Pa, density {s['density']:g} kg/m^3 "
