@@ -67,7 +67,6 @@ class _Spectral:
     vec: ComplexArray
     vinv: ComplexArray
     k_inv: FloatArray  # K_FF^-1: the particular solution's stiffness solve
-    obs_modal: ComplexArray  # obs @ vec
     # A real signal's modal sum over conjugate pairs is twice the real part over one of each:
     # the sweep evaluates only the modes ``half``, each weighted (2 for a pair, 1 for a real
     # eigenvalue), which halves its work.
@@ -75,16 +74,15 @@ class _Spectral:
     weight: FloatArray
     lam_half: ComplexArray
     vec_half: ComplexArray
-    obs_rows_half: ComplexArray  # obs_modal at the layout's rows, over the modes half
+    obs_rows_half: ComplexArray  # obs @ vec at the layout's rows, over the modes half
     # exp(lam k step) and exp(lam TABLE k step) for k = 0..TABLE, over the modes ``half``:
     # the sweep's sampling grid.
     grid_lo: ComplexArray
     grid_hi: ComplexArray
     # Closed-form pieces for the energy integrals.
     vel_modal: ComplexArray  # velocity rows of vec (nF, 2nF)
-    pos_modal: ComplexArray
     q_vel_modal: ComplexArray  # W^T C_FF W (2nF, 2nF), only used with damping
-    kb_modal: ComplexArray  # pos_modal' k_b,F: the modes' share of k_b . X_F
+    kb_modal: ComplexArray  # (position rows of vec)' k_b,F: the modes' share of k_b . X_F
 
 
 @dataclass(frozen=True)
@@ -105,8 +103,9 @@ class _Rows:
 class _Mode:
     """Everything about one free set that does not depend on the state: built once, cached.
 
-    The spectral part is built only when a segment runs in this free set: most free sets
-    are only ever tried in a tie (on the paper scene 10 of 17), which needs just ``a_mat``.
+    Built for the free sets that segments run in (and, damped, for those tried in a tie); the
+    spectral part only when a segment needs it. A free set only tried in a tie, undamped,
+    needs just its frequency scale (``EventSolver._step_of``).
     """
 
     free: IntArray
@@ -344,13 +343,12 @@ class EventSolver:
         if not nf:
             empty = np.zeros((0, 0), dtype=np.complex128)
             mode.spec = _Spectral(lam=np.zeros(0, dtype=np.complex128), vec=empty, vinv=empty,
-                                  k_inv=np.zeros((0, 0)), obs_modal=np.zeros((len(mode.stuck), 0),
-                                                                            dtype=np.complex128),
+                                  k_inv=np.zeros((0, 0)),
                                   half=np.zeros(0, dtype=np.int64), weight=np.zeros(0),
                                   lam_half=np.zeros(0, dtype=np.complex128), vec_half=empty,
                                   obs_rows_half=np.zeros((len(mode.layout.rows), 0),
                                                          dtype=np.complex128),
-                                  grid_lo=empty, grid_hi=empty, vel_modal=empty, pos_modal=empty,
+                                  grid_lo=empty, grid_hi=empty, vel_modal=empty,
                                   q_vel_modal=empty, kb_modal=np.zeros(0, dtype=np.complex128))
             self.stats.modes_built += 1
             return mode.spec
@@ -389,11 +387,11 @@ class EventSolver:
         mode.spec = _Spectral(
             lam=lam, vec=vec, vinv=np.asarray(vinv, dtype=np.complex128),
             k_inv=np.asarray(np.linalg.inv(mode.k_ff), dtype=np.float64),
-            obs_modal=obs_modal, half=half, weight=weight, lam_half=lam[half],
+            half=half, weight=weight, lam_half=lam[half],
             vec_half=np.ascontiguousarray(vec[:, half]),
             obs_rows_half=np.ascontiguousarray(obs_modal[mode.layout.rows][:, half]),
             grid_lo=lo, grid_hi=hi,
-            vel_modal=vel, pos_modal=vec[:nf, :],
+            vel_modal=vel,
             q_vel_modal=np.asarray(vel.T @ mode.c_ff @ vel, dtype=np.complex128),
             kb_modal=np.asarray(vec[:nf, :].T @ mode.kb_f, dtype=np.complex128))
         self.stats.modes_built += 1
@@ -790,8 +788,9 @@ class EventSolver:
             nf = len(mode.free)
             e, y = self._modal(seg, tau)
             if chained:
-                # The end's state on its own: BLAS may round a product differently with one
-                # more row, and a sample must not depend on whether it was the first.
+                # The end's state as the run computed it, not as one more row of this product:
+                # BLAS may round a product differently with one more row, and a sample must
+                # not depend on whether it was the first.
                 e_end, y_end = seg.end
                 w_, f_, d_ = self._energy_at(seg, np.append(tau, seg.h), np.concatenate([e, e_end]),
                                              np.concatenate([y, y_end]))
