@@ -29,10 +29,14 @@ partition, which is checked for consistency. Warm started from the previous step
 a step usually takes 1-2 solves.
 
 Cost: A is constant for a fixed dt, so it is formed once, and the Thomas factors of the current
-partition (with each row's limit rho and signed limit rho s) are kept between steps; the common
-step, which keeps its partition, is then three O(n) loops without a division (b fused with the
-forward sweep, the back sweep fused with the check of the friction law, the state and energy
-update). A sticking end splits the chain into
+partition (with each row's limit rho and signed limit rho s, and the largest limit, which the
+step's tolerance needs) are kept between steps; the common step, which keeps its partition, is
+then three O(n) loops without a division (b fused with the forward sweep, the back sweep fused
+with the check of the friction law, the state and energy update). The two sweeps are bound by
+the latency of their recurrences, which hides b's force evaluation, so b stays in the forward
+loop: formed in the update loop instead (itself bound by its issue rate, not by a latency), it
+cost more there than it saved. Without damping in the chain the loops skip the damping terms,
+which would add exact zeros. A sticking end splits the chain into
 independent segments, so a pivot refactors and re-solves only the segments it touches: the
 result is bitwise that of a full re-solve, at O(segment) cost.
 
@@ -114,13 +118,17 @@ _N_PAR = 13
 # step); the violation flags, the violation list, the touched list and the segments re-solved.
 _I_ST, _I_PREV, _I_PROM, _I_MARK, _I_TOUCH, _I_VIOL, _I_VLIST, _I_TLIST, _I_LO, _I_HI = range(10)
 _N_STATE = 10
-# isc (int64 scalars): pivot-batch stamp, step stamp, ends that have not slipped yet.
-_K_BATCH, _K_STEP, _K_UNSLIPPED = 0, 1, 2
-_N_ISC = 3
+# isc (int64 scalars): pivot-batch stamp, step stamp, ends that have not slipped yet, whether
+# the chain has any damping (0 skips the damping terms, which would only add exact zeros).
+_K_BATCH, _K_STEP, _K_UNSLIPPED, _K_DAMPED = 0, 1, 2, 3
+_N_ISC = 4
 _S_KS, _S_DT, _S_TH, _S_S0, _S_S1, _S_SD0, _S_SD1, _S_T1, _S_GROSS = range(9)
 # Accumulated energy [J]: work of the base, friction and damping dissipation.
 _S_WORK, _S_DFRIC, _S_DDAMP = 9, 10, 11
-_N_SCALARS = 12
+# The largest impulse limit of the current partition, for the step's tolerance: it changes only
+# where a row flips, so it is kept rather than formed in every step's forward loop.
+_S_RMAX = 12
+_N_SCALARS = 13
 # work: b, the solution w (the forward sweep's dp first), the impulse b - A w, the Thomas
 # factors of the current partition (g = 1 / pivot, e = (lower coupling) * g, all zero on
 # sticking rows), rho times the slip direction (0 on sticking rows: the forward sweep's
@@ -311,16 +319,20 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
     ``state[_I_ST]`` is the previous step's partition (the warm start, which also picks mu_s
     or mu_k) and ``work``'s factors are that partition's.
     ``sc``: k_s, dt, theta, s(t), s(t + dt), s'(t), s'(t + dt), t + dt, gross-slip time, then
-    the accumulated work of the base, friction and damping dissipation. These use the
+    the accumulated work of the base, friction and damping dissipation (these use the
     theta-point state, so the discrete balance closes to round-off for theta = 1/2 and the
-    residual measures the scheme's numerical dissipation for theta > 1/2.
+    residual measures the scheme's numerical dissipation for theta > 1/2), then the largest
+    impulse limit of the current partition.
     Record arrays (the caller's final arrays, nothing is copied afterwards): row 0 gets the
     state on entry, row j >= 1 the state after step ``j * stride`` and the last row the state
     after the last step, as far as they have rows (``OnlineStepper.step`` passes none).
 
     The common step keeps its partition: one loop builds b and runs the forward sweep with the
     cached factors (no division), ``_back_and_check`` runs the back sweep and checks the
-    friction law in one loop, one loop updates the state and the energy flows. Pivots re-solve only the
+    friction law in one loop, one loop updates the state and the energy flows; the damping
+    terms are skipped for a chain without damping (``isc[_K_DAMPED]``), and the tolerance takes
+    the largest impulse limit from ``sc[_S_RMAX]``, which only the rows flipped in a step
+    update (all rows only where one that held it was lowered). Pivots re-solve only the
     segments they touch (``_resolve_pending``).
     The rest of the step is written out inside the loop rather than called: a numba call
     takes and drops a reference to every array argument, a fixed cost per step that
@@ -340,6 +352,8 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
     # For theta = 1 (backward Euler, the default) the terms in (1 - theta) vanish: ``full``
     # false skips them (adding an exact zero changes no value but the sign of a zero).
     full = theta != 1.0
+    damped = isc[_K_DAMPED] != 0
+    visc = full and damped  # the (1 - theta) c_l terms
     c_u = theta * (1.0 - theta) * dt
     c_v = 1.0 - theta
     th_dt = theta * dt
@@ -361,7 +375,6 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
         # rounding), so it is formed once. On sticking rows g = e = 0, so dp is a zero
         # there without a branch (its sign is never read: the back sweep writes w = 0).
         bmax = 0.0
-        rmax = 0.0
         dp = 0.0
         link = 0.0
         uth = x[0, _X_U]
@@ -370,7 +383,9 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
         for i in range(n):
             vi = x[i, _X_V]
             sdr = sd_th - c_v * vi if full else sd_th
-            fi = par[i, _P_KB] * (s_th - uth) + par[i, _P_CB] * sdr
+            fi = par[i, _P_KB] * (s_th - uth)
+            if damped:
+                fi += par[i, _P_CB] * sdr
             if i > 0:
                 fi -= link
             uth_next = 0.0
@@ -379,7 +394,7 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
                 if full:
                     uth_next += c_u * x[i + 1, _X_V]
                 link = ks * (uth_next - uth)
-                if full:
+                if visc:
                     link += par[i, _P_CLV] * (x[i + 1, _X_V] - vi)
                 fi += link
             bi = par[i, _P_M] * vi + dt * fi
@@ -387,10 +402,9 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
             dp = (bi - work[i, _W_RSIG]) * work[i, _W_G] - work[i, _W_E] * dp
             work[i, _W_W] = dp
             bmax = max(bmax, abs(bi))
-            rmax = max(rmax, work[i, _W_RHO])
             uth = uth_next
         # Violations below this impulse are round-off: the partition is then consistent.
-        tol = 1e-12 * (bmax + rmax) + 1e-300
+        tol = 1e-12 * (bmax + sc[_S_RMAX]) + 1e-300
         nlist = _back_and_check(state, par, work, tol)
         nviol = nlist
         solves = 1
@@ -469,18 +483,32 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
         # Only the rows flipped in this step can have changed partition: they get the limits of
         # their new partition back (undoing the step's mu_s promotions), and they are the only
         # ones that can slip for the first time.
+        # The kept largest limit follows from their new limits, unless a row that held it was
+        # lowered: then it is formed again over all rows (a max is exact either way).
         t1 = sc[_S_T1]
         unslipped = isc[_K_UNSLIPPED]
+        rmax0 = sc[_S_RMAX]
+        rmax = rmax0
+        lowered = False
         for q in range(ntouch):
             i = state[_I_TLIST, q]
             si = state[_I_ST, i]
             ri = par[i, _P_RS] if si == 0 else par[i, _P_RK]
+            r_old = par[i, _P_RS] if state[_I_PREV, i] == 0 else par[i, _P_RK]
+            if ri < r_old and r_old >= rmax0:
+                lowered = True
+            rmax = max(rmax, ri)
             work[i, _W_RHO] = ri
             work[i, _W_RSIG] = ri * si
             if si != 0 and math.isnan(x[i, _X_FIRST]):
                 x[i, _X_FIRST] = t1
                 unslipped -= 1
         isc[_K_UNSLIPPED] = unslipped
+        if lowered:
+            rmax = 0.0
+            for i in range(n):
+                rmax = max(rmax, work[i, _W_RHO])
+        sc[_S_RMAX] = rmax
         if failed:
             # The flags must be zero on entry to the next step (see _back_and_check).
             for q in range(nlist):
@@ -507,13 +535,16 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
                 if full:
                     vth_next = (1.0 - theta) * x[i + 1, _X_V] + theta * vth_next
             uth = x[i, _X_U] + th_dt * vth
-            rel = sd_th - vth
-            dtcb = par[i, _P_DTCB]
-            d_work += ds * par[i, _P_KB] * (s_th - uth) + dtcb * rel * sd_th
-            ddamp += dtcb * rel * rel
-            if i < n - 1:
-                dv = vth_next - vth
-                ddamp_links += par[i, _P_DTCL] * dv * dv
+            if damped:
+                rel = sd_th - vth
+                dtcb = par[i, _P_DTCB]
+                d_work += ds * par[i, _P_KB] * (s_th - uth) + dtcb * rel * sd_th
+                ddamp += dtcb * rel * rel
+                if i < n - 1:
+                    dv = vth_next - vth
+                    ddamp_links += par[i, _P_DTCL] * dv * dv
+            else:
+                d_work += ds * par[i, _P_KB] * (s_th - uth)
             imp = work[i, _W_IMP]
             dfric += imp * vth
             x[i, _X_U] += dt * vth
@@ -636,6 +667,9 @@ class OnlineStepper:
         self._state = np.zeros((_N_STATE, n), dtype=np.int64)
         self._isc = np.zeros(_N_ISC, dtype=np.int64)
         self._isc[_K_UNSLIPPED] = n
+        # Without any damping the kernel skips the damping terms (they would add exact zeros).
+        self._isc[_K_DAMPED] = int(np.any(np.asarray(chain.bending_damping) != 0.0)
+                                   or np.any(np.asarray(chain.link_damping) != 0.0))
         ks = float(chain.link_stiffness)
         par = np.zeros((n, _N_PAR))
         par[:, _P_M] = mass
@@ -674,6 +708,8 @@ class OnlineStepper:
         self._sc[_S_S1] = float(base_position)
         self._sc[_S_SD1] = float(base_velocity)
         self._sc[_S_GROSS] = math.nan
+        # As the kernel forms it, a max from 0 (the limits are finite and >= 0).
+        self._sc[_S_RMAX] = max(0.0, float(np.max(par[:, _P_RS])))
         # step() runs the same kernel for one step, with a reused drive column and record
         # arrays of no rows.
         self._drive1 = np.zeros((2, 1))
