@@ -521,11 +521,9 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                             for k, v in onl.items()]))
     comp = report.get("compile", {})
     if comp:
-        # Older reports hold the stepper's figures at the top level.
-        kernels = comp if "stepper" in comp else {"stepper": comp}
         what = "; ".join(f"{name} kernel: compile with an empty cache {_fmt(k.get('compile_s'))} s, "
                          f"load from the cache {_fmt(k.get('cached_s'))} s"
-                         for name, k in kernels.items())
+                         for name, k in comp.items())
         parts.append(f"\nnumba, fresh interpreter, first call on the paper chain: {what}. "
                      "These are excluded from every timing in this report (warm-up).\n")
     ex = report.get("explicit", {})

@@ -357,7 +357,8 @@ def _compile_time(cfg: Config) -> dict[str, Any]:
         "event": prelude + ("from fingertip_model.solvers.event import EventSolver;"
                             "c=Chain.from_scene(sc); t1=time.process_time();"
                             "EventSolver(c, sc.base_motion(), 0.5).run();"
-                            "print(time.process_time()-t1, 'numba')"),
+                            "from fingertip_model.stepper import numba_available;"
+                            "print(time.process_time()-t1, 'numba' if numba_available() else 'python')"),
     }
     out: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="fingertip-numba-") as tmp:
@@ -491,13 +492,14 @@ def _explicit_comparison(cfg: Config) -> dict[str, Any]:
         # Each timed run steps a stepper built beforehand: the floor times its loop alone too, and
         # building (forming A, the first factorisation: 0.2 ms at n = 13, 1.2 ms at n = 10001)
         # is not a per-step cost.
-        fresh = [OnlineStepper(chain, 1e-3) for _ in range(7)]
+        repeats = 5
+        fresh = [OnlineStepper(chain, 1e-3) for _ in range(repeats + 1)]  # and the warm-up
 
         def run_stepper(a: np.ndarray = s, b: np.ndarray = sd, k: int = steps,
                         pool: list[OnlineStepper] = fresh) -> None:
             pool.pop().advance(a, b, record_every=k)
 
-        timing, _ = harness.time_cpu(run_stepper, repeats=5, budget_s=3.0)
+        timing, _ = harness.time_cpu(run_stepper, repeats=repeats, budget_s=3.0)
         floor = explicit_floor_ns(n, steps)
         row: dict[str, Any] = {"N": big_n, "n": n, "steps": steps,
                                "stepper_ns": timing.median / (n * steps) * 1e9,
