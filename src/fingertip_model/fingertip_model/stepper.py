@@ -129,7 +129,7 @@ _S_WORK, _S_DFRIC, _S_DDAMP = 9, 10, 11
 # where a row flips, so it is kept rather than formed in every step's forward loop.
 _S_RMAX = 12
 _N_SCALARS = 13
-# work: b, the solution w (the forward sweep's dp first), the impulse b - A w, the Thomas
+# work: b, the solution w (the forward sweep's dp first), the friction impulse, the Thomas
 # factors of the current partition (g = 1 / pivot, e = (lower coupling) * g, all zero on
 # sticking rows), rho times the slip direction (0 on sticking rows: the forward sweep's
 # right-hand side term), the impulse limits rho (those of the current partition between steps;
@@ -223,16 +223,21 @@ def _resolve_pending(  # noqa: PLR0917 - numba helper on the packed rows
         nseg += 1
     for q in range(nseg):
         for i in range(max(state[_I_LO, q] - 1, 0), min(state[_I_HI, q] + 1, n - 1) + 1):
-            # The impulse b - A w and the friction law, as in the step's back sweep.
+            # The impulse and the friction law, as in the step's back sweep; a slipping row's
+            # limit is rho (raised where this step promoted it to mu_s), which its solve used.
             wi = work[i, _W_W]
-            aw = par[i, _P_DIAG] * wi
-            if i > 0:
-                aw += par[i - 1, _P_OFF] * work[i - 1, _W_W]
-            if i < n - 1:
-                aw += par[i, _P_OFF] * work[i + 1, _W_W]
-            r = work[i, _W_B] - aw
+            si = state[_I_ST, i]
+            if si != 0:
+                r = work[i, _W_RHO] * si
+            else:
+                aw = 0.0
+                if i > 0:
+                    aw += par[i - 1, _P_OFF] * work[i - 1, _W_W]
+                if i < n - 1:
+                    aw += par[i, _P_OFF] * work[i + 1, _W_W]
+                r = work[i, _W_B] - aw
             work[i, _W_IMP] = r
-            new = _violates(state[_I_ST, i], r, work[i, _W_RHO], wi, par[i, _P_DIAG], tol)
+            new = _violates(si, r, work[i, _W_RHO], wi, par[i, _P_DIAG], tol)
             old = state[_I_VIOL, i]
             if new != old:
                 nviol += new - old
@@ -275,6 +280,12 @@ def _back_and_check(state: IntArray, par: FloatArray, work: FloatArray, tol: flo
     iteration that solves row k - 1, the last it needs, where it costs little more than the
     recurrence's wait. A function of its own: written out in the step loop with everything
     else, the loops compiled to slower code, which outweighs the ~20 ns a call costs per step.
+
+    The impulse of a slipping row is its limit times its direction, rho s, exactly: that is the
+    right-hand side its solve used. Only a sticking row needs b - A w (its w is zero, so only
+    the couplings to its neighbours). Formed as b - A w on a slipping row too, it would carry
+    the cancellation error of b - A w, up to eps |b| / rho relative: 5e-11 of the largest
+    friction in a long chain with mu_s > mu_k, and noise instead of zero at mu = 0.
     """
     n = state.shape[1]
     nlist = 0
@@ -284,18 +295,23 @@ def _back_and_check(state: IntArray, par: FloatArray, work: FloatArray, tol: flo
         wk = work[n - 1, _W_W] - work[n - 1, _W_CP] * w_next
     work[n - 1, _W_W] = wk
     for k in range(n - 1, -1, -1):
-        aw = par[k, _P_DIAG] * wk
         w_prev = 0.0
         if k > 0:
             if state[_I_ST, k - 1] != 0:
                 w_prev = work[k - 1, _W_W] - work[k - 1, _W_CP] * wk
             work[k - 1, _W_W] = w_prev
-            aw += par[k - 1, _P_OFF] * w_prev
-        if k < n - 1:
-            aw += par[k, _P_OFF] * w_next
-        r = work[k, _W_B] - aw
+        sk = state[_I_ST, k]
+        if sk != 0:
+            r = work[k, _W_RSIG]
+        else:
+            aw = 0.0
+            if k > 0:
+                aw += par[k - 1, _P_OFF] * w_prev
+            if k < n - 1:
+                aw += par[k, _P_OFF] * w_next
+            r = work[k, _W_B] - aw
         work[k, _W_IMP] = r
-        if _violates(state[_I_ST, k], r, work[k, _W_RHO], wk, par[k, _P_DIAG], tol):
+        if _violates(sk, r, work[k, _W_RHO], wk, par[k, _P_DIAG], tol):
             state[_I_VIOL, k] = 1
             state[_I_VLIST, nlist] = k
             nlist += 1

@@ -56,6 +56,28 @@ def test_single_end_sticks_then_slips_as_the_closed_form() -> None:
     assert errors[1] < 1e-3 * v * 0.6
 
 
+@pytest.mark.parametrize("mu", [0.0, 0.3])
+def test_slipping_ends_carry_exactly_their_kinetic_limit(mu: float) -> None:
+    # The impulse of a slipping end is the right-hand side its solve used, rho s, not b - A w
+    # (which carries the cancellation error of a difference of two large terms): at mu = 0 its
+    # friction is exactly zero, not round-off noise.
+    scene = load_scene("paper").replace(mu_s=mu, mu_k=mu)
+    chain = Chain.from_scene(scene)
+    dt = 1e-3
+    st = OnlineStepper(chain, dt)
+    limit = (dt * (mu * chain.normal_force)) * (1.0 / dt)
+    motion = scene.base_motion()
+    slipped = 0
+    for k in range(2500):
+        t = (k + 1) * dt
+        st.step(float(motion.position(t)), float(motion.velocity(t)))
+        d = st.slip_direction
+        slip = d != 0
+        np.testing.assert_array_equal(st.friction[slip], (limit * d)[slip])
+        slipped += int(slip.sum())
+    assert slipped > 2500
+
+
 def test_static_above_kinetic_breaks_at_mu_s_and_slides_at_mu_k() -> None:
     scene = _single(mu_s=0.6, mu_k=0.4)
     chain = Chain.from_scene(scene)
