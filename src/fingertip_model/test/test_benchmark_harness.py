@@ -11,7 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fingertip_model.benchmark import harness
-from fingertip_model.benchmark.measures import compare, default_grid, stick_slip_events
+from fingertip_model.benchmark.floor import _explicit_steps
+from fingertip_model.benchmark.measures import (
+    _creep,
+    _slip_order_equal,
+    compare,
+    default_grid,
+    stick_slip_events,
+)
 from fingertip_model.benchmark.report import HEADLINE_END, HEADLINE_START, update_headline, write_all
 from fingertip_model.benchmark.run import Config, health, run_benchmark
 from fingertip_model.benchmark.scenes import paper_scene, stability_scenes
@@ -98,6 +105,86 @@ def test_isolated_reports_timeout_and_error() -> None:
     assert bad.status == "error" and "bad value 3" in bad.message
     good = harness.isolated(lambda: 41 + 1, 5.0)
     assert good.status == "ok" and good.value == 42
+
+
+def test_explicit_floor_is_the_semi_implicit_euler_step() -> None:
+    # The floor's one pass (old displacements carried in registers) must be the two-loop
+    # scheme, forces from the old displacements then the displacements from the new velocities:
+    # a cheaper kernel that computed something else would make the ratio a lie.
+    rng = np.random.default_rng(3)
+    n, dt, ks, sd = 7, 1e-4, 600.0, 2e-3
+    m, kb, lim = rng.uniform(1e-5, 1e-4, n), rng.uniform(1, 3, n), rng.uniform(0, 1e-2, n)
+    u0, v0 = rng.normal(0, 1e-5, n), rng.normal(0, 1e-3, n)
+    u, v = u0.copy(), v0.copy()
+    _explicit_steps(u, v, dt / m, kb, ks, lim, dt, 0.0, sd, 40)
+    ur, vr, s = u0.copy(), v0.copy(), 0.0
+    for _ in range(40):
+        s += dt * sd
+        lap = np.zeros(n)
+        lap[1:] += ur[:-1] - ur[1:]
+        lap[:-1] += ur[1:] - ur[:-1]
+        f = kb * (s - ur) + ks * lap - lim * np.sign(vr)
+        vr = vr + f * (dt / m)
+        ur = ur + dt * vr
+    np.testing.assert_allclose(v, vr, rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(u, ur, rtol=1e-12, atol=1e-20)
+
+
+def test_slip_order_and_creep_match_their_pairwise_definitions() -> None:
+    # The measures run in O(n log n) and vectorised so that n = 20001 fits a cell's cap; here
+    # they must equal the definitions written out pair by pair and run by run.
+    def order_pairwise(ref: np.ndarray, test: np.ndarray, window: float) -> bool:
+        if not np.array_equal(np.isfinite(ref), np.isfinite(test)):
+            return False
+        keep = np.isfinite(ref)
+        r, t = ref[keep], test[keep]
+        return not any(abs(r[i] - r[j]) > window and np.sign(r[i] - r[j]) != np.sign(t[i] - t[j])
+                       for i in range(r.size) for j in range(r.size))
+
+    def creep_by_runs(held: np.ndarray, position: np.ndarray) -> float:
+        worst = 0.0
+        for k in range(held.shape[1]):
+            t = 0
+            while t < held.shape[0]:
+                if not held[t, k]:
+                    t += 1
+                    continue
+                end = t
+                while end < held.shape[0] and held[end, k]:
+                    end += 1
+                inner = position[t + 1:end - 1, k]  # a run without its first and last point
+                if inner.size >= 2:
+                    worst = max(worst, float(inner.max() - inner.min()))
+                t = end
+        return worst
+
+    rng = np.random.default_rng(7)
+    outcomes = set()
+    for trial in range(400):
+        n = int(rng.integers(0, 10))
+        ref = np.round(rng.uniform(0, 1, n), 1)
+        test = ref + rng.normal(0, 0.05, n) * (trial % 2)
+        if n and trial % 7 == 0:
+            ref[0] = test[0] = np.nan
+        window = float(rng.choice([0.0, 0.05, 0.15]))
+        want = order_pairwise(ref, test, window)
+        assert _slip_order_equal(ref, test, window) == want
+        outcomes.add(want)
+        held = rng.uniform(size=(int(rng.integers(1, 25)), 4)) < 0.8
+        position = rng.normal(size=held.shape)
+        assert _creep(held, position) == creep_by_runs(held, position)
+    assert outcomes == {True, False}
+
+
+def test_sample_of_a_recorded_run_is_np_interp_column_by_column() -> None:
+    result = simulate(paper_scene().replace(duration=0.3), solver="stepper", dt=1e-3, record_every=7)
+    rng = np.random.default_rng(2)
+    times = np.concatenate([rng.uniform(-0.01, 0.31, 200), result.time[::5]])
+    sampled = result.sample(times)
+    for field in ("position", "velocity", "friction"):
+        want = np.stack([np.interp(times, result.time, col) for col in getattr(result, field).T], axis=1)
+        np.testing.assert_array_equal(getattr(sampled, field), want)
+    np.testing.assert_array_equal(sampled.base_position, np.interp(times, result.time, result.base_position))
 
 
 def test_time_cpu_is_a_median_of_the_runs() -> None:

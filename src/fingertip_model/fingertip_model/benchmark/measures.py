@@ -110,39 +110,46 @@ def _slip_order_equal(ref: FloatArray, test: FloatArray, window: float) -> bool:
     """Same set of slipped ends, and no pair ordered one way in ref and the other in test.
 
     Pairs whose reference times lie within the window are ties (symmetric ends slip at the
-    same instant); their order in the test is not judged.
+    same instant); their order in the test is not judged. A pair decided in the reference
+    (r_j - r_i > window) is out of order when t_i >= t_j, so with the ends sorted by reference
+    time it suffices to compare each t_j with the largest t_i over the ends at least a window
+    earlier: O(n log n) time and O(n) memory (the pairwise form needs n^2: 3 GB at n = 20001).
     """
     if not np.array_equal(np.isfinite(ref), np.isfinite(test)):
         return False
     idx = np.flatnonzero(np.isfinite(ref))
-    r, t = ref[idx], test[idx]
-    dr = r[:, None] - r[None, :]
-    dt = t[:, None] - t[None, :]
-    decided = np.abs(dr) > window
-    return bool(not np.any(decided & (np.sign(dr) != np.sign(dt))))
+    if idx.size < 2:
+        return True
+    order = np.argsort(ref[idx], kind="stable")
+    r, t = ref[idx][order], test[idx][order]
+    earlier = np.searchsorted(r, r - window, side="left")  # ends [0, earlier) decide against j
+    running_max = np.maximum.accumulate(t)
+    has = earlier > 0
+    return bool(not np.any(running_max[earlier[has] - 1] >= t[has]))
 
 
 def _creep(stuck_ref: BoolArray, position: FloatArray) -> float:
     """Peak-to-peak motion of each end over each run of grid points where the ref holds it.
 
     One grid point at each end of a run is left out: the reference's transition lies between
-    grid points, and the tested end may legitimately be moving there.
+    grid points, and the tested end may legitimately be moving there. So the points judged are
+    those held with both neighbours held; each maximal stretch of them in one column is a group.
     """
-    worst = 0.0
-    for k in range(stuck_ref.shape[1]):
-        col = stuck_ref[:, k]
-        if not col.any():
-            continue
-        padded = np.concatenate([[False], col, [False]])
-        starts = np.flatnonzero(~padded[:-1] & padded[1:])
-        stops = np.flatnonzero(padded[:-1] & ~padded[1:])
-        for a, b in zip(starts, stops, strict=True):
-            lo, hi = a + 1, b - 1
-            if hi - lo < 2:
-                continue
-            seg = position[lo:hi, k]
-            worst = max(worst, float(np.max(seg) - np.min(seg)))
-    return worst
+    held = np.asarray(stuck_ref, dtype=bool)
+    if held.shape[0] < 3:
+        return 0.0
+    inner = held[1:-1] & held[:-2] & held[2:]  # rows 1 .. T-2
+    if not inner.any():
+        return 0.0
+    # Column by column (Fortran order), with a False row between columns so that no group
+    # spans two of them.
+    mask = np.concatenate([inner, np.zeros((1, inner.shape[1]), dtype=bool)]).ravel(order="F")
+    values = np.concatenate([position[1:-1], np.zeros((1, inner.shape[1]))]).ravel(order="F")
+    picked = values[mask]
+    starts = np.flatnonzero(mask & ~np.concatenate([[False], mask[:-1]]))
+    first = np.searchsorted(np.flatnonzero(mask), starts)
+    spread = np.maximum.reduceat(picked, first) - np.minimum.reduceat(picked, first)
+    return float(np.max(spread))
 
 
 def compare(test: Result, reference: Result, grid: FloatArray | None = None) -> Errors:

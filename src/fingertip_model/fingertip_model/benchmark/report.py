@@ -530,7 +530,8 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
     if ex:
         parts.append("\nPer cantilever per step, compiled loops only (stepper: "
                      "`OnlineStepper.advance` on a stepper built before the timer starts, nothing "
-                     "recorded; floor: `benchmark/floor.py`, semi-implicit Euler with sign friction):\n")
+                     "recorded; floor: `benchmark/floor.py`, semi-implicit Euler with sign friction "
+                     "in one pass, dt / m formed beforehand):\n")
         parts.append(_md_table(["N", "n", "steps", "stepper [ns]", "explicit floor [ns]", "ratio"],
                                [[str(r["N"]), str(r["n"]), str(r["steps"]), _fmt(r["stepper_ns"]),
                                  _fmt(r.get("floor_ns")), _fmt(r.get("ratio"))] for r in ex["rows"]]))
@@ -603,9 +604,12 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                   f"(n={r['n']})", r["stresses"]] + [_stability_cell(r["cells"].get(c, {})) for c in cols]
                  for r in stab["rows"]]
         parts.append(_md_table(["scene", "what it stresses", *cols], table))
-        parts.append("\nReference per scene: " + "; ".join(f"{r['key']}: "
-                                                           f"{r['reference']}" for r in stab["rows"])
-                     + "\n")
+        parts.append("\nReference per scene (compared on a grid of as many points as a thinned reference "
+                     "has samples, at most 2001; a fallback stepper reference at n >= 500 is capped at "
+                     "twice the cell's cap): " + "; ".join(
+                         f"{r['key']}: {r['reference']}"
+                         + (f" ({r['grid_points']} points)" if r.get("grid_points") else "")
+                         for r in stab["rows"]) + "\n")
 
     peers = report.get("peers", {})
     parts.append("## Peers and their settings\n")

@@ -554,11 +554,19 @@ def _stability(cfg: Config, peers: dict[str, Any], growth: dict[str, Any] | None
             # Large chains: thinned records, so that the record (and its copy out of the child)
             # stays small.
             ref_dt = 1e-5 if n < 500 else 1e-4
-            fb, fallback = _fallback_reference(scene, ref_cap, ref_dt,
-                                               _thin_record(scene.duration, ref_dt, n))
+            # A large chain's reference is 10x the steps of the cell it judges at n up to 20001
+            # (9 s at N = 10000 on this machine): it gets twice the cap, so that whether it
+            # exists does not hang on the machine's noise.
+            fb, fallback = _fallback_reference(scene, ref_cap if n < 500 else 2.0 * ref_cap,
+                                               ref_dt, _thin_record(scene.duration, ref_dt, n))
             ref_note = f"{ref_note}; reference: {fallback}" if fb is not None else \
                 f"{ref_note}; no reference ({fallback})"
             reference = fb
+            if fb is not None and fb.time.size < grid.size:
+                # A thinned reference is compared at no more points than it has: a finer grid
+                # would judge linear interpolation between its samples (and at n = 20001 the
+                # sampled results would be 320 MB a field).
+                grid = default_grid(scene.duration, fb.time.size)
         cells: dict[str, Any] = {}
         tasks: list[tuple[str, Callable[[], dict[str, Any]]]] = []
         for solver, label, solver_options in solvers:
@@ -605,7 +613,7 @@ def _stability(cfg: Config, peers: dict[str, Any], growth: dict[str, Any] | None
             facts["reference_events"] = int(reference.stats.get("events_break", 0)
                                             + reference.stats.get("events_stick", 0))
         rows.append({"key": bench.key, "stresses": bench.stresses, "n": n, "facts": facts,
-                     "reference": ref_note,
+                     "reference": ref_note, "grid_points": int(grid.size),
                      "cells": cells})
     return {"rows": rows, "cap_s": cap, "workers": workers}
 
