@@ -146,38 +146,40 @@ def gross_slip_time(first_slip: FloatArray) -> float:
 
 
 class _Linear:
-    """Linear interpolation from the times ``xp`` to ``x``, as ``np.interp`` does it (clamped
-    outside, exact on the samples), for every column of an array at once: the bracketing
-    samples and weights are found once, not once per column (a 20001-end chain has 60003),
-    and the result is formed in place (at n = 20001 on a 2001-point grid it is 320 MB)."""
+    """Linear interpolation from the times ``xp`` to ``x`` as ``np.interp`` does it on finite
+    data (clamped outside, the sample itself at a sample time, the last of repeated times, NaN
+    at a NaN time unless there is one sample), for every column of an array at once: the
+    bracketing samples and weights are found once, not once per column (a 20001-end chain has
+    60003), and the result is formed in place (at n = 20001 on a 2001-point grid, 320 MB)."""
 
     def __init__(self, xp: FloatArray, x: FloatArray) -> None:
         self._n = xp.size
         self._j = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, max(self._n - 2, 0))
-        self._lo = x <= xp[0]
+        self._lo = x < xp[0]
         self._hi = x >= xp[-1]
+        self._nan = np.isnan(x)
         if self._n > 1:
             self._dx = x - xp[self._j]
             self._span = xp[self._j + 1] - xp[self._j]
-            self._repeated = bool(np.any(self._span == 0.0))
+            self._on_sample = self._dx == 0.0
 
-    def __call__(self, a: FloatArray) -> FloatArray:
+    def __call__(self, values: FloatArray) -> FloatArray:
+        a = np.asarray(values, dtype=np.float64)
         if self._n == 1:
-            return np.repeat(np.asarray(a[:1], dtype=np.float64), self._j.size, axis=0)
-        j = self._j
-        shape = (-1,) + (1,) * (a.ndim - 1)
-        left = a[j]
-        out = a[j + 1]
-        # np.interp's expression and order: slope = (f1 - f0) / (x1 - x0), slope (x - x0) + f0.
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out -= left
-            out /= self._span.reshape(shape)
-            out *= self._dx.reshape(shape)
-            out += left
-        if self._repeated:
-            # A zero span gives NaN there; np.interp then takes the sample.
-            bad = np.isnan(out) & ~np.isnan(left)
-            out[bad] = left[bad]
-        out[self._lo] = a[0]
-        out[self._hi] = a[-1]
-        return np.asarray(out, dtype=np.float64)
+            out = np.repeat(a[:1], self._j.size, axis=0)
+        else:
+            j = self._j
+            shape = (-1,) + (1,) * (a.ndim - 1)
+            left = a[j]
+            out = a[j + 1]
+            # np.interp's expression and order: slope = (f1 - f0) / (x1 - x0), slope (x - x0) + f0.
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out -= left
+                out /= self._span.reshape(shape)
+                out *= self._dx.reshape(shape)
+                out += left
+            out[self._on_sample] = left[self._on_sample]
+            out[self._lo] = a[0]
+            out[self._hi] = a[-1]
+            out[self._nan] = np.nan  # (a single sample is returned even there, as np.interp does)
+        return out

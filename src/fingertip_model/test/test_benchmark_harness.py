@@ -23,7 +23,7 @@ from fingertip_model.benchmark.report import HEADLINE_END, HEADLINE_START, updat
 from fingertip_model.benchmark.run import Config, health, run_benchmark
 from fingertip_model.benchmark.scenes import paper_scene, stability_scenes
 from fingertip_model.chain import Chain
-from fingertip_model.result import Result
+from fingertip_model.result import Result, _Linear
 from fingertip_model.solvers.naive import stability_limit
 
 from fingertip_model import simulate
@@ -160,13 +160,21 @@ def test_slip_order_and_creep_match_their_pairwise_definitions() -> None:
 
     rng = np.random.default_rng(7)
     outcomes = set()
-    for trial in range(400):
+    for trial in range(600):
         n = int(rng.integers(0, 10))
-        ref = np.round(rng.uniform(0, 1, n), 1)
-        test = ref + rng.normal(0, 0.05, n) * (trial % 2)
+        if trial % 2:
+            # A fixed-step run's first slips lie on its steps and the window is a few steps:
+            # pairs exactly one window apart, where only the rounded difference decides.
+            dt = float(rng.choice([1e-3, 1e-4, 1e-5]))
+            ref = (rng.integers(0, 20, n) + 1) * dt
+            test = ref + rng.integers(-3, 4, n) * dt
+            window = 3 * dt
+        else:
+            ref = np.round(rng.uniform(0, 1, n), 1)
+            test = ref + rng.normal(0, 0.05, n)
+            window = float(rng.choice([0.0, 0.05, 0.15]))
         if n and trial % 7 == 0:
             ref[0] = test[0] = np.nan
-        window = float(rng.choice([0.0, 0.05, 0.15]))
         want = order_pairwise(ref, test, window)
         assert _slip_order_equal(ref, test, window) == want
         outcomes.add(want)
@@ -185,6 +193,14 @@ def test_sample_of_a_recorded_run_is_np_interp_column_by_column() -> None:
         want = np.stack([np.interp(times, result.time, col) for col in getattr(result, field).T], axis=1)
         np.testing.assert_array_equal(getattr(sampled, field), want)
     np.testing.assert_array_equal(sampled.base_position, np.interp(times, result.time, result.base_position))
+    # Sample times repeated (also the first and the last), NaN times, a single sample.
+    for _ in range(300):
+        xp = np.sort(np.round(rng.uniform(0, 1, int(rng.integers(1, 10))), 1))
+        x = np.concatenate([np.round(rng.uniform(-0.2, 1.2, 20), 1), rng.uniform(-0.2, 1.2, 10),
+                            xp, [np.nan]])
+        values = rng.normal(size=(xp.size, 3))
+        want = np.stack([np.interp(x, xp, col) for col in values.T], axis=1)
+        np.testing.assert_array_equal(_Linear(xp, x)(values), want)
 
 
 def test_time_cpu_is_a_median_of_the_runs() -> None:

@@ -56,26 +56,33 @@ def test_single_end_sticks_then_slips_as_the_closed_form() -> None:
     assert errors[1] < 1e-3 * v * 0.6
 
 
-@pytest.mark.parametrize("mu", [0.0, 0.3])
-def test_slipping_ends_carry_exactly_their_kinetic_limit(mu: float) -> None:
+@pytest.mark.parametrize(("mu_s", "mu_k"), [(0.0, 0.0), (0.3, 0.3), (0.6, 0.3)])
+def test_slipping_ends_carry_exactly_their_limit(mu_s: float, mu_k: float) -> None:
     # The impulse of a slipping end is the right-hand side its solve used, rho s, not b - A w
     # (which carries the cancellation error of a difference of two large terms): at mu = 0 its
-    # friction is exactly zero, not round-off noise.
-    scene = load_scene("paper").replace(mu_s=mu, mu_k=mu)
+    # friction is exactly zero, not round-off noise. With mu_s > mu_k an end that breaks loose
+    # or stops within the step carries the static limit, any other the kinetic one.
+    scene = load_scene("paper").replace(mu_s=mu_s, mu_k=mu_k)
     chain = Chain.from_scene(scene)
     dt = 1e-3
     st = OnlineStepper(chain, dt)
-    limit = (dt * (mu * chain.normal_force)) * (1.0 / dt)
+    kinetic = (dt * (mu_k * chain.normal_force)) * (1.0 / dt)
+    static = (dt * (mu_s * chain.normal_force)) * (1.0 / dt)
     motion = scene.base_motion()
-    slipped = 0
+    slipped = at_static = 0
     for k in range(2500):
         t = (k + 1) * dt
+        before = st.slip_direction
         st.step(float(motion.position(t)), float(motion.velocity(t)))
         d = st.slip_direction
         slip = d != 0
-        np.testing.assert_array_equal(st.friction[slip], (limit * d)[slip])
+        f = st.friction
+        exact = (f == kinetic * d) | ((f == static * d) & (before != d))
+        assert np.all(exact[slip]), (k, f[slip], (kinetic * d)[slip])
         slipped += int(slip.sum())
+        at_static += int(np.count_nonzero(slip & (f != kinetic * d)))
     assert slipped > 2500
+    assert (at_static > 0) == (mu_s > mu_k)
 
 
 def test_static_above_kinetic_breaks_at_mu_s_and_slides_at_mu_k() -> None:

@@ -33,6 +33,8 @@ def _explicit_steps(  # noqa: PLR0917 - a numba kernel takes its arrays position
         lim: FloatArray, dt: float, s0: float, sd: float, steps: int) -> float:
     n = u.shape[0]
     s = s0
+    if n == 0:
+        return s
     for _ in range(steps):
         s += dt * sd
         u_left = 0.0  # the old displacement of end i - 1

@@ -110,10 +110,12 @@ def _slip_order_equal(ref: FloatArray, test: FloatArray, window: float) -> bool:
     """Same set of slipped ends, and no pair ordered one way in ref and the other in test.
 
     Pairs whose reference times lie within the window are ties (symmetric ends slip at the
-    same instant); their order in the test is not judged. A pair decided in the reference
-    (r_j - r_i > window) is out of order when t_i >= t_j, so with the ends sorted by reference
-    time it suffices to compare each t_j with the largest t_i over the ends at least a window
-    earlier: O(n log n) time and O(n) memory (the pairwise form needs n^2: 3 GB at n = 20001).
+    same instant); their order in the test is not judged. A pair is decided in the reference
+    when r_j - r_i > window (that difference, rounded, exactly), and then out of order when
+    t_i >= t_j. With the ends sorted by reference time the ends that decide against end j are
+    a prefix (the rounded difference falls as r_i grows), so it suffices to compare each t_j
+    with the largest t_i of its prefix: O(n log n) time and O(n) memory (the pairwise form
+    needs n^2: 3 GB at n = 20001).
     """
     if not np.array_equal(np.isfinite(ref), np.isfinite(test)):
         return False
@@ -122,10 +124,20 @@ def _slip_order_equal(ref: FloatArray, test: FloatArray, window: float) -> bool:
         return True
     order = np.argsort(ref[idx], kind="stable")
     r, t = ref[idx][order], test[idx][order]
-    earlier = np.searchsorted(r, r - window, side="left")  # ends [0, earlier) decide against j
+    # The prefix lengths, first from a search on r - window, then moved to where the rounded
+    # difference itself crosses the window (it can differ from the search by a few ends).
+    prefix = np.searchsorted(r, r - window, side="left")
+    rows = np.arange(r.size)
+    while True:
+        back = (prefix > 0) & ~(r - r[np.maximum(prefix - 1, 0)] > window)
+        ahead = (prefix < r.size) & (r - r[np.minimum(prefix, r.size - 1)] > window)
+        if not (back.any() or ahead.any()):
+            break
+        prefix = prefix - back + ahead
+    prefix = np.minimum(prefix, rows)  # an end never decides against itself or a later one
     running_max = np.maximum.accumulate(t)
-    has = earlier > 0
-    return bool(not np.any(running_max[earlier[has] - 1] >= t[has]))
+    has = prefix > 0
+    return bool(not np.any(running_max[prefix[has] - 1] >= t[has]))
 
 
 def _creep(stuck_ref: BoolArray, position: FloatArray) -> float:
@@ -138,17 +150,15 @@ def _creep(stuck_ref: BoolArray, position: FloatArray) -> float:
     held = np.asarray(stuck_ref, dtype=bool)
     if held.shape[0] < 3:
         return 0.0
-    inner = held[1:-1] & held[:-2] & held[2:]  # rows 1 .. T-2
+    inner = (held[1:-1] & held[:-2] & held[2:]).T  # end-major: each end's points in a row
     if not inner.any():
         return 0.0
-    # Column by column (Fortran order), with a False row between columns so that no group
-    # spans two of them.
-    mask = np.concatenate([inner, np.zeros((1, inner.shape[1]), dtype=bool)]).ravel(order="F")
-    values = np.concatenate([position[1:-1], np.zeros((1, inner.shape[1]))]).ravel(order="F")
-    picked = values[mask]
-    starts = np.flatnonzero(mask & ~np.concatenate([[False], mask[:-1]]))
-    first = np.searchsorted(np.flatnonzero(mask), starts)
-    spread = np.maximum.reduceat(picked, first) - np.minimum.reduceat(picked, first)
+    picked = position[1:-1].T[inner]  # the judged values, end by end (only these are copied)
+    first = np.zeros(inner.shape, dtype=bool)
+    first[:, 0] = inner[:, 0]
+    first[:, 1:] = inner[:, 1:] & ~inner[:, :-1]  # a group starts; never across two ends
+    starts = np.flatnonzero(first[inner])
+    spread = np.maximum.reduceat(picked, starts) - np.minimum.reduceat(picked, starts)
     return float(np.max(spread))
 
 
@@ -183,8 +193,9 @@ def compare(test: Result, reference: Result, grid: FloatArray | None = None) -> 
         gross = 0.0
 
     # The tested result's own sample(): exact for the event-driven solver, linear between
-    # recorded steps (stick state held) for the others; fixed-step runs are recorded on steps
-    # that fall on the grid, so there it is their own value, not an interpolant.
+    # recorded steps (stick state held) for the others. Where a fixed-step run records every
+    # step and its step divides the grid's spacing, the grid falls on its steps and these are
+    # its own values; a thinned record is interpolated.
     sampled = test.sample(grid)
     if finite_test:
         pos = sampled.position

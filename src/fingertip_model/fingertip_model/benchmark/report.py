@@ -604,9 +604,10 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                   f"(n={r['n']})", r["stresses"]] + [_stability_cell(r["cells"].get(c, {})) for c in cols]
                  for r in stab["rows"]]
         parts.append(_md_table(["scene", "what it stresses", *cols], table))
-        parts.append("\nReference per scene (compared on a grid of as many points as a thinned reference "
-                     "has samples, at most 2001; a fallback stepper reference at n >= 500 is capped at "
-                     "twice the cell's cap): " + "; ".join(
+        parts.append("\nReference per scene (a thinned reference is compared at its own samples, where "
+                     "the tested run, thinned too, is interpolated and its stick state held from its "
+                     "last sample; a fallback stepper reference at n >= 500 is capped at twice the "
+                     "cell's cap): " + "; ".join(
                          f"{r['key']}: {r['reference']}"
                          + (f" ({r['grid_points']} points)" if r.get("grid_points") else "")
                          for r in stab["rows"]) + "\n")

@@ -563,10 +563,11 @@ def _stability(cfg: Config, peers: dict[str, Any], growth: dict[str, Any] | None
                 f"{ref_note}; no reference ({fallback})"
             reference = fb
             if fb is not None and fb.time.size < grid.size:
-                # A thinned reference is compared at no more points than it has: a finer grid
-                # would judge linear interpolation between its samples (and at n = 20001 the
-                # sampled results would be 320 MB a field).
-                grid = default_grid(scene.duration, fb.time.size)
+                # A thinned reference is compared at its own samples: a finer grid would judge
+                # linear interpolation between them (and at n = 20001 the sampled results
+                # would be 320 MB a field). The tested run, thinned too, is interpolated there
+                # as usual, its stick state held from its last sample.
+                grid = np.array(fb.time, dtype=np.float64)
         cells: dict[str, Any] = {}
         tasks: list[tuple[str, Callable[[], dict[str, Any]]]] = []
         for solver, label, solver_options in solvers:
