@@ -21,6 +21,7 @@ from types import FrameType
 from typing import Any
 
 import rclpy
+from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -31,7 +32,6 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from .bag_io import BagError
 from .bag_types import interface_dirs, make_typestore, message_definition
 from .bag_writer import McapBagWriter
-from .node_parameters import ParameterSet, ParameterSpec
 
 _SPECS = [
     ParameterSpec("output", "", "directory of the new rosbag2 bag; must not exist yet [-]"),

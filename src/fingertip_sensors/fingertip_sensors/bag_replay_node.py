@@ -23,6 +23,7 @@ from types import FrameType
 from typing import Any
 
 import rclpy
+from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -45,7 +46,6 @@ from .bag_playback import (
     select_topics,
 )
 from .bag_types import interface_dirs, make_typestore, register_bag_types, unknown_types
-from .node_parameters import ParameterSet, ParameterSpec
 
 _CLOCK_MODES = ("off", "per_message", "rate")
 # Used when a bag recorded no QoS: the suite's sensor-driver profile (CONVENTIONS.md).

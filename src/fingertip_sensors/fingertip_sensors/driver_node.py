@@ -16,6 +16,7 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
 from geometry_msgs.msg import WrenchStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import ClockChange, JumpThreshold, TimeJump
@@ -27,7 +28,6 @@ from std_srvs.srv import Trigger
 from fingertip_sensors.calibration import Calibration, CalibrationError, load_calibration, shipped_calibration
 from fingertip_sensors.codec import CODEC_NAMES, check_fits, make_decoder
 from fingertip_sensors.driver import DriverStats, LinkState, Sample, SensorDriver
-from fingertip_sensors.node_parameters import ParameterSet, ParameterSpec
 from fingertip_sensors.transport import SerialTransport, Transport, UdpTransport
 from fingertip_sensors.wrench_cdr import WrenchCdr
 
