@@ -9,8 +9,9 @@ case $- in *u*) _ft_u=1; set +u ;; *) _ft_u=0 ;; esac
 . "$_ft_root/install/local_setup.bash"
 [ "$_ft_u" = 1 ] && set -u
 export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:+$AMENT_PREFIX_PATH:}$VIRTUAL_ENV"
-# The model's command-line tools (fingertip-sim, fingertip-bench) on PATH.
-export PATH="$_ft_root/install/fingertip_model/lib/fingertip_model:$PATH"
+# The command-line tools (fingertip-sim, fingertip-bench, fingertip-detect, fingertip-detect-eval,
+# fingertip-trials) on PATH.
+export PATH="$_ft_root/install/fingertip_model/lib/fingertip_model:$_ft_root/install/fingertip_sensors/lib/fingertip_sensors:$PATH"
 # No DDS traffic may leave loopback on these machines; a caller may pick its own domain.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( $$ % 100 + 1 ))}"

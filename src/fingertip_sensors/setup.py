@@ -25,6 +25,10 @@ setup(
             "sensor_emulator = fingertip_sensors.emulator_node:main",
             "bag_replay = fingertip_sensors.bag_replay_node:main",
             "bag_record = fingertip_sensors.bag_record_node:main",
+            "slip_detector = fingertip_sensors.nodes.slip_detector:main",
+            "fingertip-detect = fingertip_sensors.detection.offline:main",
+            "fingertip-detect-eval = fingertip_sensors.detection.evaluate:main",
+            "fingertip-trials = fingertip_sensors.detection.trials:main",
         ],
     },
 )

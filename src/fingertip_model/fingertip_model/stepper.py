@@ -57,6 +57,7 @@ comparison.
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any, Final, Literal, NamedTuple, Protocol
 
@@ -839,3 +840,10 @@ class OnlineStepper:
         self.solves += solves
         self._steps += n_steps
         return rec
+
+    def clone(self) -> OnlineStepper:
+        """An independent copy of this stepper in its current state (for running ahead of it)."""
+        twin = copy.copy(self)
+        for name in ("_x", "_state", "_isc", "_sc", "_work", "_drive1"):
+            setattr(twin, name, getattr(self, name).copy())
+        return twin

@@ -1,0 +1,509 @@
+"""The slip detector's core: stamped samples in, slip warnings out. No rclpy.
+
+Fed one sample at a time (``micro``, ``load``, ``stage``; topics may interleave in any order,
+a sample older than its topic's last is counted and dropped), it follows the drag stroke by
+stroke and raises ``DetectorWarning``s:
+
+* ``KIND_GROSS_SLIP`` (sensor): the contact's force stops following the stage. A plateau test
+  (``plateau.PlateauTest``) per force channel; the load cell carries the total, the micro
+  sensor the centre cantilever, which in the cantilever model is the last to slip, so either
+  plateau means gross slip once the other agrees or is absent.
+* ``KIND_CENTRE_ZONE_SLIP`` (sensor): the centre cantilever stops following while the load cell
+  still does (the paper's claim of a centre that slips first: absent from the converged model,
+  possible on a real fingertip), or the micro sensor's Fz minimum (``fz_minimum``).
+* ``KIND_INCIPIENT`` / ``KIND_CENTRE_ZONE_SLIP`` (model): once one gross slip has calibrated mu,
+  the chain of the believed fingertip (``model_cue``) runs along the stage and says when the
+  first loaded end and the centre zone slip in each stroke, with the time left to gross slip.
+
+A stroke starts when the stage starts to move or reverses; each stroke re-arms every warning.
+Data that is bad (NaN, infinite, a stamp that goes backwards or repeats, a saturated axis) is
+counted and never raises a warning.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+from fingertip_sensors.detection.fingertip import Fingertip
+from fingertip_sensors.detection.fz_minimum import FzMinimum
+from fingertip_sensors.detection.model_cue import ModelCue
+from fingertip_sensors.detection.plateau import PlateauResult, PlateauTest
+
+__all__ = ["CUES", "DetectorConfig", "DetectorWarning", "SlipDetector"]
+
+KIND_INCIPIENT, KIND_CENTRE_ZONE_SLIP, KIND_GROSS_SLIP = 0, 1, 2
+SOURCE_SENSOR, SOURCE_MODEL = 0, 1
+CUES = ("micro_shear", "load_stiffness", "fz_minimum", "model")
+
+
+@dataclass(frozen=True)
+class DetectorWarning:
+    """One warning: ``stamp`` is the evidence sample's time [s] (the data's clock)."""
+
+    stamp: float
+    kind: int
+    source: int
+    lead_time: float
+    confidence: float
+    evidence: dict[str, float]
+
+    def to_json(self) -> dict[str, Any]:
+        """The line format of ``fingertip-detect``: NaN lead time as null, evidence NaNs as null."""
+        return {
+            "stamp": float(self.stamp),
+            "kind": int(self.kind),
+            "source": int(self.source),
+            "lead_time": float(self.lead_time) if math.isfinite(self.lead_time) else None,
+            "confidence": float(self.confidence),
+            "evidence": {k: (float(v) if math.isfinite(v) else None) for k, v in self.evidence.items()},
+        }
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Tuning of the detector; every value has a unit in its comment."""
+
+    zone_fraction: float = 1.0 / 3.0  # centre zone |x| <= zone_fraction * a [-]
+    cues: tuple[str, ...] = CUES
+    threshold: float = 5.5  # plateau test threshold [standard deviations]
+    min_speed: float = 5e-5  # the stage moves above this speed [m/s]
+    stale_after: float = 0.25  # a sensor this far behind the newest stamp is silent [s]
+    lead_rate: float = 20.0  # refresh of the model's time to gross slip [Hz]
+    fz_k: float = 10.0  # Fz-minimum cue: drop and rise in noise deviations [-]
+
+    def __post_init__(self) -> None:
+        unknown = [c for c in self.cues if c not in CUES]
+        if unknown:
+            raise ValueError(f"cues: {unknown[0]!r} is not a cue; allowed: {', '.join(CUES)}")
+        if not 0.0 < self.zone_fraction <= 1.0:
+            raise ValueError(f"zone_fraction = {self.zone_fraction!r}: allowed (0, 1]")
+        for name in ("threshold", "min_speed", "stale_after", "lead_rate", "fz_k"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} = {value!r}: allowed a finite number > 0")
+
+
+@dataclass
+class _Channel:
+    """One tangential force channel (micro sensor shear or load-cell friction)."""
+
+    name: str
+    test: PlateauTest
+    last_stamp: float = -math.inf
+    ref: float = math.nan
+    sign: float = 1.0
+    flipped: bool = False
+    fired: PlateauResult | None = None
+    fired_stamp: float = math.nan
+    onset: float = math.nan
+    saturated: bool = False
+    extreme: float = 0.0
+    at_extreme: int = 0
+    stamps: deque[float] = field(default_factory=lambda: deque(maxlen=300))
+    recent: deque[float] = field(default_factory=lambda: deque(maxlen=20))
+    samples: int = 0
+
+
+class SlipDetector:
+    """See the module docstring. ``fingertip`` is what the user believes; never mu."""
+
+    def __init__(self, fingertip: Fingertip, config: DetectorConfig | None = None) -> None:
+        self.config = cfg = config or DetectorConfig()
+        self.fingertip = fingertip
+        self._micro = _Channel("micro", PlateauTest(cfg.threshold))
+        # The load cell's total softens a little as slip spreads and its bias drifts more than
+        # the micro sensor's: a shorter memory and a higher threshold keep it from firing early.
+        self._load = _Channel("load", PlateauTest(cfg.threshold + 2.5, forget=400.0))
+        self._fz = FzMinimum(k=cfg.fz_k)
+        self._model = ModelCue(fingertip, zone_fraction=cfg.zone_fraction) if "model" in cfg.cues else None
+        self.counters: dict[str, int] = {}
+        self._stage: deque[tuple[float, float]] = deque(maxlen=8)
+        self._stage_last = -math.inf
+        self._depth = math.nan
+        self._moving = False
+        self._direction = 0
+        self._still_count = 0
+        self.stroke = 0
+        self._stroke_start = math.nan
+        self._stroke_s0 = 0.0
+        self._emitted: set[tuple[int, int]] = set()
+        self._gross = False
+        self._newest = -math.inf
+        self._lead = math.nan
+        self._lead_stamp = -math.inf
+        self._peak_ratio = 0.0
+        self._load_peak = 0.0
+        self._load_normal = math.nan
+        self.gross_slips = 0
+
+    # -- bookkeeping ----------------------------------------------------------------------
+    def _count(self, what: str) -> None:
+        self.counters[what] = self.counters.get(what, 0) + 1
+
+    def _fresh(self, topic: str, stamp: float, last: float, values: Iterable[float]) -> bool:
+        if not all(math.isfinite(v) for v in (stamp, *values)):
+            self._count(f"{topic}_nonfinite")
+            return False
+        if stamp == last:
+            self._count(f"{topic}_duplicate")
+            return False
+        if stamp < last:
+            self._count(f"{topic}_out_of_order")
+            return False
+        self._newest = max(self._newest, stamp)
+        return True
+
+    def capabilities(self, *, micro: bool, load: bool) -> tuple[list[str], list[str]]:
+        """(kinds it can raise, kinds it cannot, each with the reason) for the sensors present."""
+        cues = self.config.cues
+        can, cannot = [], []
+        micro_shear = micro and "micro_shear" in cues
+        load_cue = load and "load_stiffness" in cues
+        if micro_shear or load_cue:
+            can.append(
+                "GROSS_SLIP ("
+                + ", ".join(
+                    n
+                    for n, ok in (("micro shear plateau", micro_shear), ("load-cell plateau", load_cue))
+                    if ok
+                )
+                + ")"
+            )
+        else:
+            cannot.append("GROSS_SLIP: no tangential force input (micro sensor or load cell)")
+        centre = []
+        if micro and "fz_minimum" in cues:
+            centre.append("micro Fz minimum")
+        if micro_shear and load_cue:
+            centre.append("centre plateau ahead of the load cell")
+        if self._model is not None and (micro_shear or load_cue):
+            centre.append("model, after a first gross slip has calibrated mu")
+        if centre:
+            can.append("CENTRE_ZONE_SLIP (" + ", ".join(centre) + ")")
+        else:
+            cannot.append("CENTRE_ZONE_SLIP: needs the micro sensor or the model cue")
+        if self._model is not None and (micro_shear or load_cue):
+            can.append("INCIPIENT (model, after a first gross slip has calibrated mu)")
+        else:
+            cannot.append("INCIPIENT: needs the model cue and a force sensor to calibrate it")
+        return can, cannot
+
+    # -- stage ----------------------------------------------------------------------------
+    def _travel(self, stamp: float) -> float:
+        """Stage position at ``stamp`` from the samples received so far (extrapolated up to
+        two stage periods past the newest, then held)."""
+        st = self._stage
+        if not st:
+            return math.nan
+        t1, s1 = st[-1]
+        if len(st) < 2:
+            return s1
+        t0, s0 = st[-2]
+        if stamp >= t1:
+            dt = min(stamp - t1, 2.0 * (t1 - t0))
+            return s1 + (s1 - s0) / (t1 - t0) * dt
+        for (ta, sa), (tb, sb) in zip(list(st)[-2::-1], list(st)[::-1], strict=False):
+            if ta <= stamp <= tb:
+                return sa + (sb - sa) * (stamp - ta) / (tb - ta)
+        return st[0][1]
+
+    def velocity(self) -> float:
+        st = self._stage
+        if len(st) < 2:
+            return 0.0
+        t1, s1 = st[-1]
+        for t0, s0 in reversed(st):
+            if t1 - t0 >= 0.025:
+                return (s1 - s0) / (t1 - t0)
+        t0, s0 = st[0]
+        return (s1 - s0) / (t1 - t0) if t1 > t0 else 0.0
+
+    def stage(self, stamp: float, position: float, depth: float) -> list[DetectorWarning]:
+        if not self._fresh("stage", stamp, self._stage_last, (position, depth)):
+            return []
+        if depth < 0.0 or depth > self.fingertip.radius:
+            self._count("stage_impossible_depth")
+            return []
+        self._stage_last = stamp
+        out: list[DetectorWarning] = []
+        if (
+            depth == 0.0
+            or (math.isfinite(self._depth) and abs(depth - self._depth) > 0.02 * self._depth)
+            or math.isnan(self._depth)
+        ):
+            self._new_contact(depth, stamp, position)
+        self._stage.append((stamp, position))
+        if self._model is not None and depth > 0:
+            self._model.stage(stamp, position)
+        v = self.velocity()
+        moving = abs(v) > self.config.min_speed
+        direction = (1 if v > 0 else -1) if moving else 0
+        if moving and (not self._moving or direction != self._direction):
+            self._start_stroke(stamp, position, direction)
+        if moving:
+            self._still_count = 0
+        else:
+            self._still_count += 1
+        self._moving = moving or (self._moving and self._still_count < 2)
+        if not self._moving:
+            self._direction = 0
+        out += self._model_warnings(stamp)
+        return out
+
+    def _new_contact(self, depth: float, stamp: float, position: float) -> None:
+        self._depth = depth
+        self._peak_ratio = 0.0
+        if self._model is not None and depth > 0:
+            self._model.set_depth(depth, stamp, position)
+
+    def _start_stroke(self, stamp: float, position: float, direction: int) -> None:
+        self.stroke += 1
+        self._direction = direction
+        self._stroke_start = stamp
+        self._stroke_s0 = position
+        self._emitted = set()
+        self._gross = False
+        self._load_peak = 0.0
+        for ch in (self._micro, self._load):
+            ch.test.reset()
+            ch.fired = None
+            # The reference only sets the zero of the load along the drag (the plateau test fits
+            # its own intercept): the mean at rest before a stroke from rest, else the first sample.
+            ch.ref = sum(ch.recent) / len(ch.recent) if ch.recent and not self._moving else math.nan
+            ch.recent.clear()
+            ch.saturated = False
+        self._fz.reset_stroke()
+        if self._model is not None:
+            self._model.new_stroke(stamp)
+
+    # -- forces ---------------------------------------------------------------------------
+    def micro(self, stamp: float, fx: float, fz: float, my: float = 0.0) -> list[DetectorWarning]:
+        ch = self._micro
+        if not self._fresh("micro", stamp, ch.last_stamp, (fx, fz)):
+            return []
+        ch.last_stamp = stamp
+        out: list[DetectorWarning] = []
+        if "fz_minimum" in self.config.cues and self._moving:
+            hit = self._fz.update(stamp, fz, self._moving)
+            if hit is not None and not self._gross:
+                out += self._emit(
+                    stamp,
+                    KIND_CENTRE_ZONE_SLIP,
+                    SOURCE_SENSOR,
+                    0.6,
+                    {"fz_minimum_time_s": hit[0], "fz_drop_N": hit[1]},
+                )
+        elif "fz_minimum" in self.config.cues:
+            self._fz.update(stamp, fz, False)
+        if "micro_shear" in self.config.cues:
+            out += self._tangential(ch, stamp, fx)
+        return out
+
+    def load(self, stamp: float, fx: float, fz: float, my: float = 0.0) -> list[DetectorWarning]:
+        ch = self._load
+        if not self._fresh("load", stamp, ch.last_stamp, (fx, fz)):
+            return []
+        ch.last_stamp = stamp
+        self._load_normal = fz
+        out: list[DetectorWarning] = []
+        if "load_stiffness" in self.config.cues:
+            out += self._tangential(ch, stamp, fx)
+            if self._moving and math.isfinite(ch.ref) and fz > 0:
+                along = ch.sign * self._direction * (ch.ref - fx)
+                self._load_peak = max(self._load_peak, along)
+        return out
+
+    def _saturated(self, ch: _Channel, value: float) -> bool:
+        """An axis pinned at its range: the same extreme reading several times running."""
+        a = abs(value)
+        if a > ch.extreme:
+            ch.extreme, ch.at_extreme = a, 1
+            return False
+        if a == ch.extreme and a > 0:
+            ch.at_extreme += 1
+        else:
+            ch.at_extreme = 0
+        return ch.at_extreme >= 8
+
+    def _tangential(self, ch: _Channel, stamp: float, fx: float) -> list[DetectorWarning]:
+        ch.samples += 1
+        ch.stamps.append(stamp)
+        if self._saturated(ch, fx):
+            if not ch.saturated:
+                self._count(f"{ch.name}_saturated_strokes")
+            ch.saturated = True
+        if not self._moving:
+            ch.recent.append(fx)
+            return []
+        if math.isnan(ch.ref):
+            ch.ref = fx
+        if ch.saturated or ch.fired is not None:
+            return []
+        s = self._travel(stamp)
+        if math.isnan(s):
+            return []
+        travel = self._direction * (s - self._stroke_s0)
+        load = ch.sign * self._direction * (ch.ref - fx)
+        result = ch.test.update(travel, load)
+        if ch.test.armed and ch.test.stiffness_z < -ch.test.min_stiffness_z and not ch.flipped:
+            # The channel grows against the drag: its sign is the opposite of the convention.
+            ch.sign, ch.flipped = -ch.sign, True
+            ch.test.reset()
+            self._count(f"{ch.name}_sign_flipped")
+            return []
+        if result is None:
+            return self._maybe_gross(stamp)
+        ch.fired = result
+        ch.fired_stamp = stamp
+        lag = ch.test.onset_lag()
+        idx = max(len(ch.stamps) - lag, 0)
+        ch.onset = ch.stamps[idx] if ch.stamps else stamp
+        return self._maybe_gross(stamp)
+
+    def _maybe_gross(self, stamp: float) -> list[DetectorWarning]:
+        micro, load = self._micro, self._load
+        if self._gross:
+            return []
+        micro_on = (
+            "micro_shear" in self.config.cues
+            and micro.samples > 0
+            and not micro.saturated
+            and stamp - micro.last_stamp < self.config.stale_after
+        )
+        load_on = (
+            "load_stiffness" in self.config.cues
+            and load.samples > 0
+            and not load.saturated
+            and stamp - load.last_stamp < self.config.stale_after
+        )
+        gross: _Channel | None = None
+        # Either channel's plateau is gross slip once the other agrees (its statistic on the way
+        # up) or cannot tell (absent, silent, saturated): one channel alone can be fooled by its
+        # own drift, two rarely are at once.
+        if (
+            load_on
+            and load.fired is not None
+            and (not micro_on or micro.test.last_statistic > 3.0 or micro.fired is not None)
+        ):
+            gross = load
+        elif micro_on and micro.fired is not None:
+            if not load_on or load.test.last_statistic > 2.0:
+                gross = micro
+            elif (KIND_CENTRE_ZONE_SLIP, SOURCE_SENSOR) not in self._emitted:
+                return self._emit(
+                    stamp,
+                    KIND_CENTRE_ZONE_SLIP,
+                    SOURCE_SENSOR,
+                    0.6,
+                    {
+                        "micro_shear_plateau": micro.fired.statistic,
+                        "load_stiffness_statistic": load.test.last_statistic,
+                        "onset_s": micro.onset,
+                    },
+                )
+        if gross is None:
+            return []
+        self._gross = True
+        self.gross_slips += 1
+        result = gross.fired
+        assert result is not None
+        evidence = {
+            f"{gross.name}_plateau_statistic": result.statistic,
+            "onset_s": gross.onset,
+            f"{gross.name}_stick_stiffness_N_per_m": result.stiffness,
+            "stroke": float(self.stroke),
+            "travel_m": abs(self._travel(stamp) - self._stroke_s0),
+        }
+        other = load if gross is micro else micro
+        if other.samples:
+            evidence[f"{other.name}_plateau_statistic"] = other.test.last_statistic
+        out = self._emit(
+            stamp,
+            KIND_GROSS_SLIP,
+            SOURCE_SENSOR,
+            min(0.99, 0.6 + 0.05 * (result.statistic - self.config.threshold)),
+            evidence,
+        )
+        # Calibrate on a late estimate of the onset (at most 20 ms before the detection): a mu
+        # fitted too high only delays the model's warnings, one fitted too low raises them early.
+        self._calibrate(max(gross.onset, stamp - 0.02))
+        return out
+
+    def _calibrate(self, onset: float) -> None:
+        model = self._model
+        if model is None:
+            return
+        ratio = 1.0
+        if self._load.samples and math.isfinite(self._load_normal) and self._load_normal > 0:
+            self._peak_ratio = self._load_peak / self._load_normal
+        if model.calibrated:
+            return
+        if not model.calibrate(onset, ratio):
+            self._count("model_calibration_failed")
+
+    # -- model ----------------------------------------------------------------------------
+    def _model_warnings(self, stamp: float) -> list[DetectorWarning]:
+        model = self._model
+        if model is None or not model.calibrated or not self._moving:
+            return []
+        out: list[DetectorWarning] = []
+        if stamp - self._lead_stamp >= 1.0 / self.config.lead_rate:
+            self._lead = model.lead_time(stamp, self.velocity())
+            self._lead_stamp = stamp
+        st = model.stroke
+        evidence = {"mu_s": model.mu_s, "mu_k": model.mu_k, "stroke": float(self.stroke)}
+        if math.isfinite(st.first_loaded_slip) and not self._gross:
+            out += self._emit(
+                stamp,
+                KIND_INCIPIENT,
+                SOURCE_MODEL,
+                0.7,
+                {**evidence, "model_first_loaded_slip_s": st.first_loaded_slip},
+            )
+        if math.isfinite(st.centre_zone_slip) and not self._gross:
+            out += self._emit(
+                stamp,
+                KIND_CENTRE_ZONE_SLIP,
+                SOURCE_MODEL,
+                0.7,
+                {**evidence, "model_centre_zone_slip_s": st.centre_zone_slip},
+            )
+        return out
+
+    def _emit(
+        self, stamp: float, kind: int, source: int, confidence: float, evidence: dict[str, float]
+    ) -> list[DetectorWarning]:
+        key = (kind, source)
+        if key in self._emitted:
+            return []
+        self._emitted.add(key)
+        lead = 0.0 if kind == KIND_GROSS_SLIP else self._lead
+        return [DetectorWarning(stamp, kind, source, lead, confidence, evidence)]
+
+    # -- assessment -----------------------------------------------------------------------
+    def assessment(self) -> dict[str, float]:
+        """The current state, for the latched state topic and diagnostics."""
+        model = self._model
+        out = {
+            "stroke": float(self.stroke),
+            "moving": float(self._moving),
+            "gross_slip": float(self._gross),
+            "micro_plateau_statistic": self._micro.test.last_statistic,
+            "load_plateau_statistic": self._load.test.last_statistic,
+            "load_stick_stiffness_N_per_m": self._load.test.stiffness,
+            "micro_stick_stiffness_N_per_m": self._micro.test.stiffness,
+            "mu_lower_bound": self._peak_ratio,
+            "lead_time_s": self._lead,
+            "mu_s": model.mu_s if model is not None else math.nan,
+            "mu_k": model.mu_k if model is not None else math.nan,
+            "gross_slips": float(self.gross_slips),
+        }
+        for name, ch in (("micro", self._micro), ("load", self._load)):
+            out[f"{name}_silent"] = float(
+                ch.samples == 0 or self._newest - ch.last_stamp > self.config.stale_after
+            )
+        return out

@@ -1,0 +1,1 @@
+"""Thin rclpy mains: each node wires topics, parameters, timers and services to a pure core."""

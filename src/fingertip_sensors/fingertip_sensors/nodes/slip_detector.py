@@ -1,0 +1,206 @@
+"""``slip_detector``: warns a grasp controller of centre-zone and gross slip.
+
+Wires ``fingertip_sensors.detection.SlipDetector`` to ROS: the micro sensor, the load cell and
+the stage in (sensor-data QoS), ``fingertip/slip_warning`` (``fingertip_msgs/SlipWarning``) out,
+a latched ``fingertip/slip_state`` (``diagnostic_msgs/DiagnosticStatus``: the current
+assessment as key/values) and ``/diagnostics``. Samples are handed to the core in stamp order
+through a short reorder window, so that the node fed by ``bag_replay`` raises the warnings
+``fingertip-detect`` raises offline on the same bag.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+import sys
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from fingertip_model.ros.entry import StartupError, run_node
+from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
+from fingertip_model.ros.qos import EVENTS, LATCHED
+from geometry_msgs.msg import PointStamped, WrenchStamped
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from fingertip_model import topics
+from fingertip_msgs.msg import SlipWarning
+from fingertip_sensors.detection.core import CUES, DetectorConfig, DetectorWarning, SlipDetector
+from fingertip_sensors.detection.fingertip import FingertipError, load_fingertip
+
+# Sensor-data QoS (best effort) deep enough for a burst of two 1 kHz streams.
+_SENSOR_QOS = QoSProfile(
+    depth=200, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST
+)
+
+
+def _cues(value: Any) -> str | None:
+    bad = [c for c in value if c not in CUES]
+    return f"a list of cues from {', '.join(CUES)}" if bad or not value else None
+
+
+_SPECS = [
+    ParameterSpec(
+        "fingertip",
+        "",
+        "YAML file of the fingertip as you believe it is (name, radius, dr, dr0, l0, "
+        "youngs_modulus, density) [-]; never mu",
+        check=lambda v: None if v else "a fingertip file path",
+    ),
+    ParameterSpec(
+        "zone_fraction",
+        1.0 / 3.0,
+        "centre zone: |x| <= zone_fraction * contact half-width [-]",
+        low=0.01,
+        high=1.0,
+    ),
+    ParameterSpec("cues", list(CUES), "cues in use [-]", value_type=Parameter.Type.STRING_ARRAY, check=_cues),
+    ParameterSpec("threshold", 5.5, "plateau test threshold [standard deviations]", low=2.0, high=50.0),
+    ParameterSpec("min_speed", 5e-5, "the stage counts as moving above this speed [m/s]", low=1e-7, high=1.0),
+    ParameterSpec(
+        "stale_after", 0.25, "a sensor this far behind the newest stamp is silent [s]", low=0.001, high=60.0
+    ),
+    ParameterSpec(
+        "reorder_window",
+        0.001,
+        "samples wait this long in data time to be taken in stamp order [s]",
+        low=0.0,
+        high=0.1,
+    ),
+    ParameterSpec("use_micro_sensor", True, "subscribe to the micro sensor [-]"),
+    ParameterSpec("use_load_cell", True, "subscribe to the load cell [-]"),
+    ParameterSpec(
+        "diagnostics_period",
+        1.0,
+        "period of /diagnostics and the state topic [s]",
+        low=0.05,
+        high=60.0,
+        read_only=False,
+    ),
+]
+
+
+class SlipDetectorNode(Node):
+    def __init__(self) -> None:
+        super().__init__("slip_detector")
+        self.params = p = ParameterSet(self, _SPECS)
+        try:
+            fingertip = load_fingertip(p["fingertip"])
+            config = DetectorConfig(
+                zone_fraction=p["zone_fraction"],
+                cues=tuple(p["cues"]),
+                threshold=p["threshold"],
+                min_speed=p["min_speed"],
+                stale_after=p["stale_after"],
+            )
+        except (FingertipError, ValueError) as error:
+            raise StartupError(str(error)) from error
+        self.core = SlipDetector(fingertip, config)
+        self._heap: list[tuple[float, int, str, tuple[float, ...]]] = []
+        self._order = itertools.count()
+        self._newest = -math.inf
+        self._window = float(p["reorder_window"])
+        self._warnings = 0
+        self._pub = self.create_publisher(SlipWarning, topics.SLIP_WARNING, EVENTS)
+        self._state = self.create_publisher(DiagnosticStatus, topics.SLIP_STATE, LATCHED)
+        self._diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.create_subscription(PointStamped, topics.STAGE, self._on_stage, _SENSOR_QOS)
+        if p["use_micro_sensor"]:
+            self.create_subscription(WrenchStamped, topics.MICRO_SENSOR, self._wrench("micro"), _SENSOR_QOS)
+        if p["use_load_cell"]:
+            self.create_subscription(WrenchStamped, topics.LOAD_CELL, self._wrench("load"), _SENSOR_QOS)
+        can, cannot = self.core.capabilities(micro=p["use_micro_sensor"], load=p["use_load_cell"])
+        self.get_logger().info(
+            f"fingertip {fingertip.name!r}; can raise: {'; '.join(can) or 'nothing'}"
+            + (f"; cannot raise: {'; '.join(cannot)}" if cannot else "")
+        )
+        self._timer = self.create_timer(p["diagnostics_period"], self._report)
+        p.on_change = self._changed
+
+    def _changed(self, name: str, value: Any) -> None:
+        if name == "diagnostics_period":
+            self._timer.cancel()
+            self._timer = self.create_timer(float(value), self._report)
+
+    @staticmethod
+    def _stamp(msg: Any) -> float:
+        return float(msg.header.stamp.sec) + float(msg.header.stamp.nanosec) * 1e-9
+
+    def _wrench(self, role: str) -> Any:
+        def callback(msg: WrenchStamped) -> None:
+            f, t = msg.wrench.force, msg.wrench.torque
+            self._push(role, self._stamp(msg), (f.x, f.z, t.y))
+
+        return callback
+
+    def _on_stage(self, msg: PointStamped) -> None:
+        self._push("stage", self._stamp(msg), (msg.point.x, msg.point.z))
+
+    def _push(self, role: str, stamp: float, values: tuple[float, ...]) -> None:
+        heapq.heappush(self._heap, (stamp, next(self._order), role, values))
+        if math.isfinite(stamp):
+            self._newest = max(self._newest, stamp)
+        out: list[DetectorWarning] = []
+        while self._heap and (
+            not math.isfinite(self._heap[0][0]) or self._heap[0][0] <= self._newest - self._window
+        ):
+            stamp0, _, role0, v = heapq.heappop(self._heap)
+            if role0 == "stage":
+                out += self.core.stage(stamp0, *v)
+            elif role0 == "micro":
+                out += self.core.micro(stamp0, *v)
+            else:
+                out += self.core.load(stamp0, *v)
+        for warning in out:
+            self._publish(warning)
+
+    def _publish(self, w: DetectorWarning) -> None:
+        msg = SlipWarning()
+        sec = math.floor(w.stamp)
+        msg.header.stamp.sec = int(sec)
+        msg.header.stamp.nanosec = min(round((w.stamp - sec) * 1e9), 999_999_999)
+        msg.header.frame_id = "fingertip"
+        msg.kind, msg.source = w.kind, w.source
+        msg.lead_time = float(w.lead_time)
+        msg.confidence = float(w.confidence)
+        msg.evidence_names = list(w.evidence)
+        msg.evidence_values = [float(v) for v in w.evidence.values()]
+        self._pub.publish(msg)
+        self._warnings += 1
+        self.get_logger().info(
+            f"warning kind {w.kind} source {w.source} at {w.stamp:.4f} s, lead "
+            f"{w.lead_time:.3f} s, evidence {w.evidence}"
+        )
+        self._report()
+
+    def _report(self) -> None:
+        assessment = self.core.assessment()
+        silent = [n for n in ("micro", "load") if assessment[f"{n}_silent"]]
+        bad = {k: v for k, v in self.core.counters.items() if v}
+        level = DiagnosticStatus.OK
+        message = "ok"
+        if silent:
+            level, message = DiagnosticStatus.WARN, f"silent: {', '.join(silent)}"
+        if bad:
+            level = DiagnosticStatus.WARN
+            message = (message + "; " if message != "ok" else "") + "dropped or flagged input"
+        values = [KeyValue(key=k, value=f"{v:.6g}") for k, v in assessment.items()]
+        values += [KeyValue(key=k, value=str(v)) for k, v in bad.items()]
+        values.append(KeyValue(key="warnings", value=str(self._warnings)))
+        status = DiagnosticStatus(
+            level=level, name="slip_detector", message=message, hardware_id="fingertip", values=values
+        )
+        self._state.publish(status)
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag.publish(array)
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_node(SlipDetectorNode, args, name="slip_detector"))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,179 @@
+"""The slip detector's pure core on signals of known shape and on simulated trials."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fingertip_sensors.detection.bag_streams import BagSample
+from fingertip_sensors.detection.core import (
+    KIND_CENTRE_ZONE_SLIP,
+    KIND_GROSS_SLIP,
+    SOURCE_MODEL,
+    SlipDetector,
+)
+from fingertip_sensors.detection.evaluate import paper_fingertip, score
+from fingertip_sensors.detection.fingertip import FingertipError, fingertip_from_mapping, load_fingertip
+from fingertip_sensors.detection.fz_minimum import FzMinimum
+from fingertip_sensors.detection.offline import detect_samples
+from fingertip_sensors.detection.offline import main as detect_main
+from fingertip_sensors.detection.plateau import PlateauTest
+from fingertip_sensors.detection.trials import by_name, simulate_trial
+
+ROOT = Path(__file__).resolve().parents[3]
+TIP = {
+    "name": "t",
+    "radius": "10 mm",
+    "dr": "1 mm",
+    "dr0": "1 mm",
+    "l0": "1 mm",
+    "youngs_modulus": "0.2032 MPa",
+    "density": "1100 kg/m^3",
+}
+
+
+def _samples(streams):  # type: ignore[no-untyped-def]
+    out = [BagSample("micro", r[0], tuple(r[1:])) for r in streams.micro]
+    out += [BagSample("load", r[0], tuple(r[1:])) for r in streams.load]
+    out += [BagSample("stage", r[0], tuple(r[1:])) for r in streams.stage]
+    return sorted(out, key=lambda s: s.stamp)
+
+
+def test_fingertip_file_refuses_mu_and_names_the_key(tmp_path: Path) -> None:
+    with pytest.raises(FingertipError, match=r"key 'mu' = 0\.3 is not a fingertip key.*never mu"):
+        fingertip_from_mapping({**TIP, "mu": 0.3})
+    with pytest.raises(FingertipError, match="missing density"):
+        fingertip_from_mapping({k: v for k, v in TIP.items() if k != "density"})
+    with pytest.raises(FingertipError, match="scene key 'radius': got '10 furlongs'"):
+        fingertip_from_mapping({**TIP, "radius": "10 furlongs"})
+    bad = tmp_path / "tip.yaml"
+    bad.write_text("radius: [10 mm\n")
+    with pytest.raises(FingertipError, match="not valid YAML at line 2"):
+        load_fingertip(bad)
+    assert fingertip_from_mapping(TIP).radius == pytest.approx(0.01)
+
+
+def test_plateau_test_fires_after_the_onset_and_not_on_a_clean_ramp() -> None:
+    rng = np.random.default_rng(1)
+    k, sigma, v = 2.0, 5e-5, 0.002
+    ramp = PlateauTest()
+    for i in range(3000):
+        s = v * i * 1e-3
+        assert ramp.update(s, k * s + rng.normal(0, sigma)) is None
+    onset = 2000
+    test = PlateauTest()
+    fired = None
+    for i in range(3000):
+        s = v * i * 1e-3
+        load = k * min(s, v * onset * 1e-3) + rng.normal(0, sigma)
+        if test.update(s, load) is not None:
+            fired = i
+            break
+    assert fired is not None and onset < fired < onset + 60
+    assert 0 < test.onset_lag() < 80
+
+
+def test_plateau_test_never_fires_while_the_stage_stands_still() -> None:
+    rng = np.random.default_rng(2)
+    test = PlateauTest()
+    for i in range(1500):
+        s = 0.002 * i * 1e-3
+        test.update(s, 2.0 * s + rng.normal(0, 5e-5))
+    for _ in range(3000):  # stopped: the force holds, nothing follows and nothing is missing
+        assert test.update(0.003, 2.0 * 0.003 + rng.normal(0, 5e-5)) is None
+
+
+def test_fz_minimum_fires_after_a_dip_and_reports_its_time() -> None:
+    rng = np.random.default_rng(3)
+    cue = FzMinimum()
+    t_min = 1.2
+    hit = None
+    for i in range(3000):
+        t = i * 1e-3
+        fz = 0.128 - 0.004 * math.exp(-(((t - t_min) / 0.25) ** 2)) + rng.normal(0, 1e-4)
+        hit = hit or cue.update(t, fz, moving=True)
+    assert hit is not None
+    assert abs(hit[0] - t_min) < 0.05 and hit[1] > 0.003
+    flat = FzMinimum()
+    assert all(flat.update(i * 1e-3, 0.128 + rng.normal(0, 1e-4), moving=True) is None for i in range(5000))
+
+
+def test_bad_samples_are_counted_and_never_warn() -> None:
+    det = SlipDetector(fingertip_from_mapping(TIP))
+    assert det.stage(0.0, 0.0, 0.002) == []
+    assert det.micro(0.001, math.nan, 0.1) == []
+    assert det.load(0.001, 0.0, math.inf) == []
+    assert det.micro(0.002, 0.0, 0.1) == [] and det.micro(0.002, 0.0, 0.1) == []
+    assert det.micro(0.0015, 0.0, 0.1) == []
+    assert det.stage(0.01, 0.0, -0.001) == []
+    assert det.counters == {
+        "micro_nonfinite": 1,
+        "load_nonfinite": 1,
+        "micro_duplicate": 1,
+        "micro_out_of_order": 1,
+        "stage_impossible_depth": 1,
+    }
+
+
+@pytest.mark.parametrize("name", ["press_no_drag", "stop_before_slip"])
+def test_no_gross_slip_without_one(name: str) -> None:
+    trial = by_name(name)
+    warnings, _ = detect_samples(
+        _samples(simulate_trial(trial)), fingertip_from_mapping(trial.believed_fingertip())
+    )
+    assert [w for w in warnings if w.kind == KIND_GROSS_SLIP] == []
+    if name == "press_no_drag":
+        assert warnings == []
+
+
+def test_gross_slip_is_reported_just_after_it_happens() -> None:
+    trial = by_name("paper_ramp")
+    streams = simulate_trial(trial)
+    warnings, _ = detect_samples(_samples(streams), fingertip_from_mapping(trial.believed_fingertip()))
+    gross = [w for w in warnings if w.kind == KIND_GROSS_SLIP]
+    assert len(gross) == 1
+    assert 0.0 <= gross[0].stamp - streams.strokes[0].gross_slip < 0.05
+
+
+def test_second_stroke_rearms_and_the_calibrated_model_warns_ahead_not_early() -> None:
+    trial = by_name("two_strokes_reversal")
+    streams = simulate_trial(trial)
+    warnings, det = detect_samples(_samples(streams), fingertip_from_mapping(trial.believed_fingertip()))
+    assert len([w for w in warnings if w.kind == KIND_GROSS_SLIP]) == 2
+    second = streams.strokes[1]
+    model_cz = [w for w in warnings if w.kind == KIND_CENTRE_ZONE_SLIP and w.source == SOURCE_MODEL]
+    assert len(model_cz) == 1
+    assert second.centre_zone_slip - 0.02 <= model_cz[0].stamp < second.gross_slip
+    assert abs(model_cz[0].lead_time - (second.gross_slip - model_cz[0].stamp)) < 0.15 * (
+        second.gross_slip - model_cz[0].stamp
+    )
+    sc = score("t", warnings, streams.strokes)
+    assert sc.false_alarms == 0 and sc.gross_missed == 0
+    assert det.assessment()["gross_slips"] == 2.0
+
+
+def test_a_missing_sensor_says_what_cannot_be_raised() -> None:
+    det = SlipDetector(paper_fingertip())
+    can, cannot = det.capabilities(micro=False, load=True)
+    assert any(c.startswith("GROSS_SLIP (load-cell plateau)") for c in can)
+    assert not any("Fz minimum" in c for c in can)
+    can, cannot = det.capabilities(micro=False, load=False)
+    assert any(c.startswith("GROSS_SLIP: no tangential force input") for c in cannot)
+
+
+def test_fingertip_detect_writes_the_line_format(tmp_path: Path) -> None:
+    tip = tmp_path / "tip.yaml"
+    tip.write_text("\n".join(f"{k}: {v}" for k, v in TIP.items()) + "\n")
+    out = tmp_path / "w.jsonl"
+    assert detect_main([str(ROOT / "bags/paper"), "--fingertip", str(tip), "--out", str(out)]) == 0
+    lines = [json.loads(line) for line in out.read_text().splitlines()]
+    assert lines and {"stamp", "kind", "source", "lead_time", "confidence", "evidence"} == set(lines[0])
+    gross = [w for w in lines if w["kind"] == 2]
+    assert len(gross) == 1 and 1700000002.0 <= gross[0]["stamp"] < 1700000002.05
+    assert (
+        detect_main([str(ROOT / "bags/paper"), "--fingertip", str(tmp_path / "none.yaml"), "--out", str(out)])
+        == 2
+    )
