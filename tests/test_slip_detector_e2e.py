@@ -1,0 +1,145 @@
+"""bag_replay and slip_detector in their own processes on loopback DDS: the live node warns before
+the bag's truth allows, and raises exactly the warnings fingertip-detect raises offline."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import rclpy
+from _polling import wait_for
+from fingertip_model.ros.qos import EVENTS
+from rclpy.executors import SingleThreadedExecutor
+
+from fingertip_model import topics
+from fingertip_msgs.msg import SlipWarning
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[1]
+LIB = ROOT / "install/fingertip_sensors/lib/fingertip_sensors"
+TIP = {
+    "name": "paper (believed)",
+    "radius": "10 mm",
+    "dr": "1 mm",
+    "dr0": "1 mm",
+    "l0": "1 mm",
+    "youngs_modulus": "0.2032 MPa",
+    "density": "1100 kg/m^3",
+}
+
+
+class Listener:
+    def __init__(self) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("warning_listener", context=self.context)
+        self.warnings: list[SlipWarning] = []
+        self.node.create_subscription(SlipWarning, topics.SLIP_WARNING, self.warnings.append, EVENTS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def listener() -> Iterator[Listener]:
+    one = Listener()
+    yield one
+    one.close()
+
+
+def _stamp(w: SlipWarning) -> float:
+    return w.header.stamp.sec + w.header.stamp.nanosec * 1e-9
+
+
+def test_replayed_bag_gives_the_offline_warnings(listener: Listener, tmp_path: Path) -> None:
+    tip = tmp_path / "tip.yaml"
+    tip.write_text("".join(f"{k}: {v}\n" for k, v in TIP.items()))
+    offline = tmp_path / "offline.jsonl"
+    subprocess.run(
+        [
+            str(LIB / "fingertip-detect"),
+            str(ROOT / "bags/paper"),
+            "--fingertip",
+            str(tip),
+            "--out",
+            str(offline),
+        ],
+        check=True,
+        timeout=120,
+        capture_output=True,
+    )
+    expected = [json.loads(line) for line in offline.read_text().splitlines()]
+    assert any(w["kind"] == SlipWarning.KIND_GROSS_SLIP for w in expected)
+
+    detector = subprocess.Popen(
+        [str(LIB / "slip_detector"), "--ros-args", "-p", f"fingertip:={tip}"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=dict(os.environ),
+    )
+    try:
+        replay = subprocess.run(
+            [
+                str(LIB / "bag_replay"),
+                "--ros-args",
+                "-p",
+                f"bag:={ROOT / 'bags/paper'}",
+                "-p",
+                "wait_for_subscribers:=20.0",
+                "-p",
+                "topics:=[/fingertip/micro_sensor/wrench,"
+                "/fingertip/load_cell/wrench,/fingertip/stage/position]",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+            env=dict(os.environ),
+        )
+        assert replay.returncode == 0, replay.stderr
+        wait_for(lambda: len(listener.warnings) >= len(expected), "the node's warnings", 20.0)
+        time.sleep(0.5)  # nothing more may come
+    finally:
+        detector.terminate()
+        out, _ = detector.communicate(timeout=20)
+    got = [(w.kind, w.source, round(_stamp(w), 6)) for w in listener.warnings]
+    want = [(w["kind"], w["source"], round(w["stamp"], 6)) for w in expected]
+    assert got == want, out
+    gross = next(w for w in listener.warnings if w.kind == SlipWarning.KIND_GROSS_SLIP)
+    # The bag's true gross slip is at bag time 2.000 s (bags/README.md).
+    assert 1_700_000_002.0 <= _stamp(gross) < 1_700_000_002.05
+    assert "can raise: GROSS_SLIP" in out
+
+
+def test_a_detector_without_a_fingertip_file_refuses_to_start(tmp_path: Path) -> None:
+    done = subprocess.run(
+        [
+            str(LIB / "slip_detector"),
+            "--ros-args",
+            "-p",
+            f"fingertip:={tmp_path / 'x.yaml'}",
+            "-p",
+            "threshhold:=3.0",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+        env=dict(os.environ),
+    )
+    assert done.returncode == 2
+    assert "threshhold" in done.stderr and "it accepts" in done.stderr
