@@ -233,6 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     print(total.line())
     report["TOTAL"] = total.figures()
     if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report, indent=1))
 
     return 0

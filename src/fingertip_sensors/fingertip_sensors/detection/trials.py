@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -372,7 +372,7 @@ def write_bag(trial: Trial, out_dir: Path, streams: Streams | None = None) -> Pa
     (``fingertip.yaml``) and the true contact's zone (``truth.yaml``)."""
     import yaml  # noqa: PLC0415
 
-    from fingertip_sensors.detection.bag_streams import write_streams  # noqa: PLC0415
+    from fingertip_sensors.detection.bag_streams import START_NS, write_streams  # noqa: PLC0415
 
     streams = streams or simulate_trial(trial)
     path = out_dir / trial.name
@@ -381,8 +381,15 @@ def write_bag(trial: Trial, out_dir: Path, streams: Streams | None = None) -> Pa
     (path / "truth.yaml").write_text(
         yaml.safe_dump(
             {
-                "zone": list(streams.zone),
-                "strokes": [replace(s).__dict__ for s in streams.strokes],
+                "zone": [int(k) for k in streams.zone],
+                # On the bag's clock, as the header stamps are.
+                "strokes": [
+                    {
+                        k: (int(v) if k == "direction" else float(v) + START_NS * 1e-9)
+                        for k, v in asdict(s).items()
+                    }
+                    for s in streams.strokes
+                ],
             },
             sort_keys=False,
         )
