@@ -58,15 +58,16 @@ comparison.
 from __future__ import annotations
 
 import math
-from typing import Any, Final, Literal, NamedTuple, Protocol
+from typing import Any, Final, NamedTuple, Protocol
 
 import numpy as np
 import numpy.typing as npt
 
+from fingertip_model._jit import NUMBA_AVAILABLE, Backend, jitable, kernel_for, resolve_backend
+
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
-Backend = Literal["numba", "python"]
 
 # Return codes of the kernel (beyond the non-negative pivot count).
 _MAX_PIVOTS_FACTOR: Final = 4
@@ -139,6 +140,7 @@ _W_B, _W_W, _W_IMP, _W_G, _W_E, _W_RSIG, _W_RHO, _W_CP = range(8)
 _N_WORK = 8
 
 
+@jitable
 def _violates(st: int, impulse: float, rho: float, w: float, diag: float, tol: float) -> int:  # noqa: PLR0917
     """1 where the friction law fails: a stuck end (st = 0) needs more impulse than its limit
     rho, or a slipping end moves against its slip direction st; 0 otherwise. Scalars only, so
@@ -148,6 +150,7 @@ def _violates(st: int, impulse: float, rho: float, w: float, diag: float, tol: f
     return 1 if st * w * diag < -tol else 0
 
 
+@jitable
 def _solve_segment(j: int, state: IntArray, stamp: int, par: FloatArray,
                    work: FloatArray) -> tuple[int, int]:
     """Refactor and re-solve the segment around row j; return its first and last row.
@@ -201,6 +204,7 @@ def _solve_segment(j: int, state: IntArray, stamp: int, par: FloatArray,
     return lo, hi
 
 
+@jitable
 def _resolve_pending(  # noqa: PLR0917 - numba helper on the packed rows
     count: int, state: IntArray, stamp: int, par: FloatArray, work: FloatArray, tol: float,
     nviol: int, nlist: int,
@@ -255,6 +259,7 @@ def _resolve_pending(  # noqa: PLR0917 - numba helper on the packed rows
     return nviol, kept
 
 
+@jitable
 def _record(  # noqa: PLR0917 - numba helper on the packed rows
     j: int, x: FloatArray, state: IntArray, sc: FloatArray, position: FloatArray,
     velocity: FloatArray, friction: FloatArray, stuck: BoolArray, flows: FloatArray,
@@ -270,6 +275,7 @@ def _record(  # noqa: PLR0917 - numba helper on the packed rows
     flows[j, 2] = sc[_S_DDAMP]
 
 
+@jitable
 def _back_and_check(state: IntArray, par: FloatArray, work: FloatArray, tol: float) -> int:
     """Back sweep of the cached factorisation, with every row's impulse and friction-law check.
 
@@ -588,35 +594,9 @@ def _run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays posit
     return total
 
 
-_NUMBA_AVAILABLE = False
-_JIT: dict[str, Any] = {}
-try:  # numba is optional: without it the same kernel runs as plain Python.
-    import numba
-    from numba.extending import register_jitable
-
-    # register_jitable keeps the helpers Python functions when called from Python and
-    # compiles them into the caller when called from jitted code: one source for both
-    # backends. No fastmath: it would reorder the sums and let results depend on the backend.
-    _violates = register_jitable(_violates)
-    _solve_segment = register_jitable(_solve_segment)
-    _resolve_pending = register_jitable(_resolve_pending)
-    _record = register_jitable(_record)
-    _back_and_check = register_jitable(_back_and_check)
-    _NUMBA_AVAILABLE = True
-except ImportError:  # pragma: no cover - numba is in the lock file
-    pass
-
-
-def _jitted() -> Any:
-    """Compile the numba kernel, or load it from the on-disk cache, on first use."""
-    if "run" not in _JIT:
-        _JIT["run"] = numba.njit(cache=True, nogil=True)(_run_kernel)
-    return _JIT["run"]
-
-
 def numba_available() -> bool:
     """Whether the compiled backend can be used."""
-    return _NUMBA_AVAILABLE
+    return NUMBA_AVAILABLE
 
 
 class Record(NamedTuple):
@@ -657,14 +637,8 @@ class OnlineStepper:
             raise ValueError(f"dt = {dt!r} s: must be a finite positive step")
         if not (0.5 <= theta <= 1.0):
             raise ValueError(f"theta = {theta!r}: must lie in [0.5, 1]")
-        if backend is None:
-            backend = "numba" if _NUMBA_AVAILABLE else "python"
-        if backend not in ("numba", "python"):
-            raise ValueError(f"backend = {backend!r}: must be 'numba' or 'python'")
-        if backend == "numba" and not _NUMBA_AVAILABLE:
-            raise ValueError("backend = 'numba': numba is not importable here; use 'python'")
-        self._run: Any = _jitted() if backend == "numba" else _run_kernel
-        self.backend: Backend = backend
+        self.backend: Backend = resolve_backend(backend)
+        self._run: Any = kernel_for(_run_kernel, self.backend)
         self.dt = float(dt)
         self.theta = float(theta)
         f64 = np.float64

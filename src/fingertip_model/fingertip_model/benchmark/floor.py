@@ -18,13 +18,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["explicit_floor_ns"]
+from fingertip_model._jit import NUMBA_AVAILABLE, compiled
 
-_numba: Any
-try:  # numba is optional; without it there is no compiled floor to measure
-    import numba as _numba
-except ImportError:  # pragma: no cover - numba is in the lock file
-    _numba = None
+__all__ = ["explicit_floor_ns"]
 
 FloatArray = NDArray[np.float64]
 
@@ -61,18 +57,12 @@ def _explicit_steps(  # noqa: PLR0917 - a numba kernel takes its arrays position
     return s
 
 
-# The compiled kernel, built on first use (a one-slot cache, hence the dict).
-_compiled: dict[str, Any] = {}
-
-
 def explicit_floor_ns(n: int, steps: int, *, repeats: int = 5) -> dict[str, Any] | None:
     """Median CPU nanoseconds per cantilever per explicit step at ``n`` ends (None w/o numba)."""
-    if _numba is None:
+    if not NUMBA_AVAILABLE:
         return None
     t0 = time.process_time()
-    if "kernel" not in _compiled:
-        _compiled["kernel"] = _numba.njit(cache=True, nogil=True)(_explicit_steps)
-    kernel = _compiled["kernel"]
+    kernel = compiled(_explicit_steps)
     dt = 1e-7
     u = np.zeros(n)
     v = np.zeros(n)

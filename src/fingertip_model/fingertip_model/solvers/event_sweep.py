@@ -33,6 +33,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fingertip_model._jit import jitable, kernel_for, resolve_backend
+
 __all__ = ["TABLE", "first_event", "grid_tables", "kernel", "safe_times"]
 
 FloatArray = NDArray[np.float64]
@@ -54,6 +56,7 @@ def grid_tables(lam: ComplexArray, step: float) -> tuple[ComplexArray, ComplexAr
     return np.ascontiguousarray(lo, dtype=np.complex128), np.ascontiguousarray(hi, dtype=np.complex128)
 
 
+@jitable
 def safe_times(a0: FloatArray, a1: FloatArray, z: ComplexArray, lam: ComplexArray,  # noqa: PLR0917
                tol: FloatArray, horizon: float) -> FloatArray:
     """For each row, a time before which it provably stays above ``tol`` (inf: never below).
@@ -76,6 +79,7 @@ def safe_times(a0: FloatArray, a1: FloatArray, z: ComplexArray, lam: ComplexArra
     return out
 
 
+@jitable
 def _value(q: ComplexArray, c0: float, c1: float, lam: ComplexArray, tau: float) -> tuple[float, float]:
     """f(tau) = c0 + c1 tau + Re(q . exp(lam tau)) and its derivative."""
     s = 0.0
@@ -87,6 +91,7 @@ def _value(q: ComplexArray, c0: float, c1: float, lam: ComplexArray, tau: float)
     return c0 + c1 * tau + s, c1 + d
 
 
+@jitable
 def _find_root(q: ComplexArray, c0: float, c1: float, lam: ComplexArray,  # noqa: PLR0917
                lo: float, hi: float, time_tol: float) -> float:
     """Where f falls to zero in [lo, hi] (f(lo) > 0 >= f(hi) assumed): safeguarded Newton.
@@ -118,6 +123,7 @@ def _find_root(q: ComplexArray, c0: float, c1: float, lam: ComplexArray,  # noqa
     return hi
 
 
+@jitable
 def _dip_survives(g0: float, d0: float, g1: float, d1: float, h: float,  # noqa: PLR0917
                   m2: float, m4: float, tol: float) -> bool:
     """Whether a dip between two samples may reach ``tol``: neither bound rules it out."""
@@ -135,6 +141,7 @@ def _dip_survives(g0: float, d0: float, g1: float, d1: float, h: float,  # noqa:
     return lowest - m4 * h**4 / 384.0 <= tol
 
 
+@jitable
 def _row_at(a0: FloatArray, a1: FloatArray, z: ComplexArray, zl: ComplexArray,  # noqa: PLR0917
             e: ComplexArray, i: int, tau: float) -> tuple[float, float]:
     """Row i and its slope at tau, given e = exp(lam tau)."""
@@ -146,6 +153,7 @@ def _row_at(a0: FloatArray, a1: FloatArray, z: ComplexArray, zl: ComplexArray,  
     return a0[i] + a1[i] * tau + s, a1[i] + d
 
 
+@jitable
 def _mark_at_zero(a0: FloatArray, a1: FloatArray, z: ComplexArray, zl: ComplexArray,  # noqa: PLR0917
                   lam: ComplexArray, tol: FloatArray, tau: float, at_zero: BoolArray) -> None:
     """The rows at zero at tau: within tolerance, or zero to the rounding of their slope."""
@@ -157,6 +165,7 @@ def _mark_at_zero(a0: FloatArray, a1: FloatArray, z: ComplexArray, zl: ComplexAr
         at_zero[i] = g <= tol[i] or g <= abs(slope) * 1e-12
 
 
+@jitable
 def _row_root(z: ComplexArray, zl: ComplexArray, scratch: ComplexArray, i: int,  # noqa: PLR0917
               a0: float, a1: float, lam: ComplexArray, lo: float, hi: float, dip: bool,
               tol: float, time_tol: float) -> float:
@@ -292,26 +301,7 @@ def first_event(  # noqa: PLR0917 - one compiled loop
     return -1.0
 
 
-_KERNEL: dict[str, Any] = {}
-try:  # numba is optional: without it the same loops run as plain Python.
-    import numba
-    from numba.extending import register_jitable
-
-    safe_times = register_jitable(safe_times)
-    _row_at = register_jitable(_row_at)
-    _mark_at_zero = register_jitable(_mark_at_zero)
-    _value = register_jitable(_value)
-    _find_root = register_jitable(_find_root)
-    _dip_survives = register_jitable(_dip_survives)
-    _row_root = register_jitable(_row_root)
-    _NUMBA = True
-except ImportError:  # pragma: no cover - numba is in the lock file
-    _NUMBA = False
-
-
 def kernel() -> Any:
-    """``first_event`` compiled (loaded from numba's on-disk cache after the first time)."""
-    if "first_event" not in _KERNEL:
-        _KERNEL["first_event"] = (numba.njit(cache=True, nogil=True)(first_event) if _NUMBA
-                                  else first_event)
-    return _KERNEL["first_event"]
+    """``first_event`` compiled where numba imports (loaded from its on-disk cache after the first
+    time), else the Python function."""
+    return kernel_for(first_event, resolve_backend(None))

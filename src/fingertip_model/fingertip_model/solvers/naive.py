@@ -31,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.linalg import eigh_tridiagonal
 
+from fingertip_model._jit import Backend, kernel_for, resolve_backend
 from fingertip_model.chain import Chain
 from fingertip_model.energy import energy_from_samples
 from fingertip_model.result import Result, gross_slip_time
@@ -38,12 +39,6 @@ from fingertip_model.scene import Scene
 from fingertip_model.solvers import register
 
 __all__ = ["solve_naive", "stability_limit"]
-
-_numba: Any
-try:  # numba is optional: without it the same kernel runs as plain Python.
-    import numba as _numba
-except ImportError:  # pragma: no cover - numba is in the lock file
-    _numba = None
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -149,17 +144,6 @@ def _naive_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays pos
     return int(n_steps)
 
 
-_KERNEL: dict[str, Any] = {}
-
-
-def _kernel(backend: str) -> Any:
-    if backend == "python" or _numba is None:
-        return _naive_kernel
-    if "numba" not in _KERNEL:
-        _KERNEL["numba"] = _numba.njit(cache=True, nogil=True)(_naive_kernel)
-    return _KERNEL["numba"]
-
-
 @register("naive")
 def solve_naive(
     scene: Scene,
@@ -169,19 +153,19 @@ def solve_naive(
     duration: float | None = None,
     restick: bool = False,
     record_every: int | None = None,
-    backend: str = "numba",
+    backend: Backend | None = None,
     **unknown: Any,
 ) -> Result:
     """Explicit paper-style solution of a scene. Options: ``dt`` [s] (must be below
     :func:`stability_limit`, else the run diverges and says so), ``duration`` [s],
-    ``restick``, ``record_every``, ``backend`` ("numba" or "python")."""
+    ``restick``, ``record_every``, ``backend`` ("numba" or "python"; default numba where it
+    imports)."""
     if unknown:
         raise ValueError(f"naive option {sorted(unknown)[0]!r}: unknown; allowed: "
                          "dt, duration, restick, record_every, backend")
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f"dt = {dt!r} s: must be a finite positive step")
-    if backend not in ("numba", "python"):
-        raise ValueError(f"backend = {backend!r}: must be 'numba' or 'python'")
+    kernel = kernel_for(_naive_kernel, resolve_backend(backend))
     t_end = scene.duration if duration is None else float(duration)
     if not (math.isfinite(t_end) and t_end > 0.0):
         raise ValueError(f"duration = {t_end!r} s: must be finite and > 0")
@@ -206,7 +190,7 @@ def solve_naive(
     limit = _BLOWUP * (travel + scene.l0)
     rec = np.full((steps // stride, 4, n), np.nan)
     first = np.full(n, np.nan)
-    done = int(_kernel(backend)(par, float(chain.link_stiffness), float(dt), drive, bool(restick),
+    done = int(kernel(par, float(chain.link_stiffness), float(dt), drive, bool(restick),
                                 int(stride), rec, limit, first))
     diverged = done < steps
     t_rec = (np.arange(rec.shape[0]) + 1) * stride * dt

@@ -13,12 +13,13 @@ from typing import Any
 
 import numpy as np
 
+from fingertip_model._jit import Backend
 from fingertip_model.chain import Chain
 from fingertip_model.energy import EnergyBalance, stored_energy
 from fingertip_model.result import Result
 from fingertip_model.scene import Scene
 from fingertip_model.solvers import register
-from fingertip_model.stepper import Backend, OnlineStepper
+from fingertip_model.stepper import OnlineStepper
 
 __all__ = ["solve_stepper"]
 
