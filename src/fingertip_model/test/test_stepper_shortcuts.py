@@ -9,8 +9,7 @@ import pytest
 from fingertip_model.chain import Chain
 from fingertip_model.scene import Scene, load_scene
 from fingertip_model.stepper import OnlineStepper, Record, numba_available
-
-from fingertip_model import stepper as stepper_mod
+from fingertip_model.stepping import kernel
 
 
 def _run(st: OnlineStepper, scene: Scene, steps: int) -> Record:
@@ -25,8 +24,8 @@ def test_undamped_shortcut_is_bitwise_the_damped_path(theta: float) -> None:
     chain = Chain.from_scene(scene)
     assert not np.any(chain.bending_damping) and not np.any(chain.link_damping)
     fast, general = OnlineStepper(chain, 1e-3, theta=theta), OnlineStepper(chain, 1e-3, theta=theta)
-    assert fast._isc[stepper_mod._K_DAMPED] == 0
-    general._isc[stepper_mod._K_DAMPED] = 1  # every damping term, each an exact zero here
+    assert fast._isc[kernel.K_DAMPED] == 0
+    general._isc[kernel.K_DAMPED] = 1  # every damping term, each an exact zero here
     a, b = _run(fast, scene, 1500), _run(general, scene, 1500)
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, y)
@@ -44,7 +43,7 @@ def test_kept_largest_limit_is_that_of_the_current_partition() -> None:
     flips = 0
     drops = 0  # steps whose largest limit fell: the kept one had to be formed again
     for k in range(4000):
-        before, r_before = st.slip_direction, float(st._sc[stepper_mod._S_RMAX])
+        before, r_before = st.slip_direction, float(st._sc[kernel.S_RMAX])
         t = (k + 1) * st.dt
         if k < 2500:
             st.step(float(motion.position(t)), float(motion.velocity(t)))
@@ -52,8 +51,8 @@ def test_kept_largest_limit_is_that_of_the_current_partition() -> None:
             s0 = float(motion.position(2.5))
             st.step(s0 + 1e-3 * np.sin(omega * t), 1e-3 * omega * np.cos(omega * t))
         flips += int(np.any(st.slip_direction != before))
-        rmax = float(st._sc[stepper_mod._S_RMAX])
-        assert rmax == max(0.0, float(st._work[:, stepper_mod._W_RHO].max()))
+        rmax = float(st._sc[kernel.S_RMAX])
+        assert rmax == max(0.0, float(st._work[:, kernel.W_RHO].max()))
         drops += int(rmax < r_before)
     assert flips > 10 and drops > 0
 
@@ -71,4 +70,4 @@ def test_damped_chain_backends_agree(theta: float) -> None:
     np.testing.assert_allclose(a.position, b.position, rtol=0, atol=1e-15)
     np.testing.assert_array_equal(a.stuck, b.stuck)
     np.testing.assert_allclose(a.energy, b.energy, rtol=1e-12, atol=0)
-    assert fast._isc[stepper_mod._K_DAMPED] == 1
+    assert fast._isc[kernel.K_DAMPED] == 1

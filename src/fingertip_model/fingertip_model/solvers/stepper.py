@@ -45,7 +45,7 @@ def solve_stepper(
     backend: Backend | None = None,
     **unknown: Any,
 ) -> Result:
-    """Moreau-Jean fixed-step solution of a scene (see fingertip_model.stepper).
+    """Moreau-Jean fixed-step solution of a scene (see fingertip_model.stepping).
 
     Options: ``dt`` [s], ``theta`` in [0.5, 1] (1: backward Euler on velocities, L-stable;
     0.5: energy-conserving, undamped high modes), ``duration`` [s] (default the scene's),

@@ -1,0 +1,237 @@
+"""The online stepper: one chain stepped by the base state, one step or many per call.
+
+:class:`OnlineStepper` owns the state between steps (the packed arrays of
+``stepping.kernel``) and hands each call to the kernel: ``step`` for the online node, one tick
+at a time, ``advance`` for a whole drive in one compiled call (what ``simulate`` runs).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from fingertip_model._jit import NUMBA_AVAILABLE, Backend, kernel_for, resolve_backend
+from fingertip_model.stepping.kernel import (
+    I_ST,
+    K_DAMPED,
+    K_UNSLIPPED,
+    N_ISC,
+    N_SCALARS,
+    N_STATE,
+    N_WORK,
+    P_RS,
+    S_DDAMP,
+    S_DFRIC,
+    S_DT,
+    S_GROSS,
+    S_KS,
+    S_RMAX,
+    S_S1,
+    S_SD1,
+    S_TH,
+    S_WORK,
+    W_RHO,
+    X_F,
+    X_FIRST,
+    X_U,
+    X_V,
+    run_kernel,
+)
+from fingertip_model.stepping.matrices import ChainLike, pack
+
+__all__ = ["OnlineStepper", "Record", "SteppingError", "numba_available"]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
+
+def numba_available() -> bool:
+    """Whether the compiled backend can be used."""
+    return NUMBA_AVAILABLE
+
+
+class Record(NamedTuple):
+    """What ``OnlineStepper.advance`` recorded: row 0 the state on entry, then every sample."""
+
+    position: FloatArray  # (samples + 1, n) displacement of each free end [m]
+    velocity: FloatArray  # (samples + 1, n) [m/s]
+    friction: FloatArray  # (samples + 1, n) mean friction over the step before the sample [N]
+    stuck: BoolArray  # (samples + 1, n)
+    energy: FloatArray  # (samples + 1, 3) accumulated work, friction and damping dissipation [J]
+
+
+class SteppingError(RuntimeError):
+    """The friction problem of one step could not be solved (should not happen: P-matrix)."""
+
+
+class OnlineStepper:
+    """Fixed-step Moreau-Jean stepper of one chain, driven by the base state one step at a time.
+
+    ``step(base_position, base_velocity)`` advances ``dt`` to the given base state at the new
+    time. Positions are displacements of the free ends from their rest positions, as in
+    ``Result.position``; friction is the mean friction force on each end over the last step
+    (sign of MODEL.md: ``m X'' = ... - f``).
+    """
+
+    def __init__(
+        self,
+        chain: ChainLike,
+        dt: float = 1e-3,
+        *,
+        theta: float = 1.0,
+        base_position: float = 0.0,
+        base_velocity: float = 0.0,
+        time: float = 0.0,
+        backend: Backend | None = None,
+    ) -> None:
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt = {dt!r} s: must be a finite positive step")
+        if not (0.5 <= theta <= 1.0):
+            raise ValueError(f"theta = {theta!r}: must lie in [0.5, 1]")
+        self.backend: Backend = resolve_backend(backend)
+        self._run: Any = kernel_for(run_kernel, self.backend)
+        self.dt = float(dt)
+        self.theta = float(theta)
+        packed = pack(chain, self.dt, self.theta)
+        par = packed.par
+        n = par.shape[0]
+        self.rest_position = np.array(chain.rest_position, dtype=np.float64)
+        self._x = np.zeros((n, 4))
+        self._x[:, X_FIRST] = np.nan
+        # The initial partition is all sticking, whose factors (work's g, e, cp) are zero.
+        self._state = np.zeros((N_STATE, n), dtype=np.int64)
+        self._isc = np.zeros(N_ISC, dtype=np.int64)
+        self._isc[K_UNSLIPPED] = n
+        self._isc[K_DAMPED] = int(packed.damped)
+        ks = packed.link_stiffness
+        self._par = par
+        self._work = np.zeros((n, N_WORK))
+        # The limits of the initial partition, all sticking (rho = dt mu_s F_n, rho s = 0).
+        self._work[:, W_RHO] = par[:, P_RS]
+        self._sc = np.zeros(N_SCALARS)
+        self._sc[S_KS] = ks
+        self._sc[S_DT] = self.dt
+        self._sc[S_TH] = self.theta
+        self._sc[S_S1] = float(base_position)
+        self._sc[S_SD1] = float(base_velocity)
+        self._sc[S_GROSS] = math.nan
+        # As the kernel forms it, a max from 0 (the limits are finite and >= 0).
+        self._sc[S_RMAX] = max(0.0, float(np.max(par[:, P_RS])))
+        # step() runs the same kernel for one step, with a reused drive column and record
+        # arrays of no rows.
+        self._drive1 = np.zeros((2, 1))
+        self._no_record = (np.empty((0, n)), np.empty((0, n)), np.empty((0, n)),
+                           np.empty((0, n), dtype=np.bool_), np.empty((0, 3)))
+        self._t0 = float(time)
+        self._steps = 0
+        self.solves = 0  # total linear solves, a measure of pivoting effort
+
+    # -- state ----------------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        return int(self._x.shape[0])
+
+    @property
+    def time(self) -> float:
+        return self._t0 + self._steps * self.dt
+
+    @property
+    def position(self) -> FloatArray:
+        """Displacement of each free end from its rest position [m] (a copy)."""
+        return np.array(self._x[:, X_U], dtype=np.float64)
+
+    @property
+    def velocity(self) -> FloatArray:
+        return np.array(self._x[:, X_V], dtype=np.float64)
+
+    @property
+    def friction(self) -> FloatArray:
+        """Mean friction force on each end over the last step [N]."""
+        return np.array(self._x[:, X_F], dtype=np.float64)
+
+    @property
+    def stuck(self) -> npt.NDArray[np.bool_]:
+        return np.asarray(self._state[I_ST] == 0)
+
+    @property
+    def slip_direction(self) -> IntArray:
+        """-1/+1 for ends slipping towards -x/+x, 0 for sticking ends."""
+        return np.array(self._state[I_ST], dtype=np.int64)
+
+    @property
+    def first_slip_time(self) -> FloatArray:
+        """Time of the end of the step in which each end first slipped [s], NaN if never."""
+        return np.array(self._x[:, X_FIRST], dtype=np.float64)
+
+    @property
+    def gross_slip_time(self) -> float:
+        """t_A: the first-slip time of the last end to slip [s], NaN until every end has slipped."""
+        return float(self._sc[S_GROSS])
+
+    @property
+    def base_position(self) -> float:
+        return float(self._sc[S_S1])
+
+    @property
+    def base_velocity(self) -> float:
+        return float(self._sc[S_SD1])
+
+    @property
+    def energy_flows(self) -> tuple[float, float, float]:
+        """Accumulated (work of the base, friction dissipation, damping dissipation) [J]."""
+        sc = self._sc
+        return float(sc[S_WORK]), float(sc[S_DFRIC]), float(sc[S_DDAMP])
+
+    # -- stepping ---------------------------------------------------------------------------
+    def step(self, base_position: float, base_velocity: float) -> None:
+        """Advance one step ``dt`` to the base state (position [m], velocity [m/s]) at t + dt."""
+        sc = self._sc
+        drive = self._drive1
+        drive[0, 0] = base_position
+        drive[1, 0] = base_velocity
+        solves: int = self._run(self._x, self._state, self._par, sc, self._work, self._isc, drive,
+                                self._t0, self._steps, 1, *self._no_record)
+        if solves < 0:
+            raise SteppingError(
+                f"friction pivoting did not converge at t = {self.time:.9g} s (dt = {self.dt:g} s)")
+        self.solves += solves
+        self._steps += 1
+
+    def advance(
+        self, base_positions: npt.ArrayLike, base_velocities: npt.ArrayLike, record_every: int = 1,
+    ) -> Record:
+        """Take one step per entry of the base arrays (states at the steps' ends) in one call.
+
+        Returns a ``Record`` with ``samples + 1`` rows, ``samples = ceil(steps / record_every)``:
+        row 0 is the state on entry, row j the state after step ``j * record_every``, the last
+        row the state after the last step (also when ``record_every`` does not divide the
+        steps). The kernel writes into these arrays directly, so recording costs their size and
+        no more.
+        """
+        drive = np.ascontiguousarray(np.stack([np.asarray(base_positions, dtype=np.float64),
+                                               np.asarray(base_velocities, dtype=np.float64)]))
+        if drive.ndim != 2:
+            raise ValueError(f"base arrays: got shape {drive.shape[1:]}; allowed: 1-D, equal length")
+        if record_every < 1:
+            raise ValueError(f"record_every = {record_every!r}: must be a positive integer")
+        n_steps = drive.shape[1]
+        rows = -(-n_steps // record_every) + 1
+        rec = Record(position=np.empty((rows, self.n)), velocity=np.empty((rows, self.n)),
+                     friction=np.empty((rows, self.n)),
+                     stuck=np.empty((rows, self.n), dtype=np.bool_), energy=np.empty((rows, 3)))
+        solves: int = self._run(self._x, self._state, self._par, self._sc, self._work, self._isc,
+                                drive, self._t0, self._steps, int(record_every), rec.position, rec.velocity,
+                                rec.friction, rec.stuck, rec.energy)
+        if solves < 0:
+            self._steps += -solves - 1
+            raise SteppingError(
+                f"friction pivoting did not converge at t = {self.time + self.dt:.9g} s "
+                f"(dt = {self.dt:g} s)")
+        self.solves += solves
+        self._steps += n_steps
+        return rec
+
