@@ -9,7 +9,8 @@ import pytest
 from fingertip_model.chain import Chain
 from fingertip_model.scene import load_scene
 from fingertip_model.solvers import event_sweep
-from fingertip_model.solvers.event import EventSolver, _conjugate_half
+from fingertip_model.solvers.event import EventSolver
+from fingertip_model.solvers.event.modes import conjugate_half
 
 _TIME_TOL = 1e-13
 
@@ -94,15 +95,15 @@ def test_the_modal_form_of_each_free_set_reproduces_its_system(damping_ratio: fl
     solver = EventSolver(Chain.from_scene(scene), scene.base_motion(), scene.duration)
     n = solver.chain.n
     for mask in (1 << n) - 1, 0b1010110101011, 0b11, 1 << 6:
-        mode = solver._mode(mask)
-        spec = solver._spectral(mode)
+        mode = solver.modes.mode(mask)
+        spec = solver.modes.spectral(mode)
         assert (mode.sym is not None) == (damping_ratio == 0.0)
         np.testing.assert_allclose(spec.vinv @ spec.vec, np.eye(len(spec.lam)), atol=1e-10)
         rebuilt = (spec.vec * spec.lam[None, :]) @ spec.vinv
         scale = np.max(np.abs(mode.a_mat))
         np.testing.assert_allclose(rebuilt.real, mode.a_mat, atol=1e-10 * scale)
         assert np.max(np.abs(rebuilt.imag)) < 1e-10 * scale
-        half, weight = _conjugate_half(spec.lam)
+        half, weight = conjugate_half(spec.lam)
         assert float(np.sum(weight)) == len(spec.lam)
         assert np.all(spec.lam[half].imag >= 0.0)
 
@@ -115,8 +116,8 @@ def test_every_free_sets_frequency_is_under_the_whole_chains() -> None:
     rng = np.random.default_rng(3)
     n = solver.chain.n
     for mask in [int(rng.integers(1, 1 << n)) for _ in range(40)] + [(1 << n) - 1]:
-        assert 1.0 / solver._step_of(mask) <= solver._omega_bound
-        assert solver._step_of(mask) == pytest.approx(solver._mode(mask).step, rel=1e-12)
+        assert 1.0 / solver.modes.step_of(mask) <= solver.modes.omega_bound
+        assert solver.modes.step_of(mask) == pytest.approx(solver.modes.mode(mask).step, rel=1e-12)
 
 
 def test_the_energies_do_not_depend_on_which_grid_was_sampled_first() -> None:
