@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from fingertip_model.chain import Chain
 from fingertip_model.scene import Scene, load_scene
-from fingertip_model.solvers import event_sweep
 from fingertip_model.solvers.event import EventSolver
+from fingertip_model.solvers.event import sweep as event_sweep
 from scipy.optimize import brentq
 
 from fingertip_model import simulate

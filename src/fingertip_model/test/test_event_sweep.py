@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from fingertip_model.chain import Chain
 from fingertip_model.scene import load_scene
-from fingertip_model.solvers import event_sweep
 from fingertip_model.solvers.event import EventSolver
+from fingertip_model.solvers.event import sweep as event_sweep
 from fingertip_model.solvers.event.modes import conjugate_half
 
 _TIME_TOL = 1e-13

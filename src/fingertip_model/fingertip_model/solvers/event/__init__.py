@@ -9,7 +9,8 @@ is then a sum of exponentials plus an affine term, swept by a compiled loop and 
 * ``system``: the chain's matrices and per-end constants as the solver reads them;
 * ``modes``: modal analysis of each free set (built once, on first use);
 * ``closed_form``: one segment in closed form, its stuck ends' forces, its energy integrals;
-* ``locate``: the segment's constraints and the first time one reaches zero (``event_sweep``);
+* ``locate``: the segment's constraints and the first time one reaches zero;
+* ``sweep``: the compiled sweep that finds it;
 * ``decide``: the stick/slip decision at an event, ties included;
 * ``solver``: :class:`EventSolver`, the time loop and its bookkeeping, sampling, and
   ``solve_event``, registered as ``"event"``.

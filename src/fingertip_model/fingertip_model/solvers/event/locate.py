@@ -1,7 +1,7 @@
 """Where a segment ends: the first time one of its constraints reaches zero.
 
 Everything an event depends on (each free end's velocity, each stuck end's required friction)
-is a sum of exponentials plus an affine term on the segment. The sweep (``event_sweep``)
+is a sum of exponentials plus an affine term on the segment. The sweep (``sweep``)
 samples those at 1/16 of the shortest free period over one mode of each conjugate pair and
 polishes a crossing by safeguarded Newton to ~1e-13 s. It skips what provably cannot reach
 zero: a constraint whose affine part stays above the sum of its modal amplitudes is not
@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from fingertip_model.solvers import event_sweep
+from fingertip_model.solvers.event import sweep
 from fingertip_model.solvers.event.closed_form import Segment, stuck_force_affine
 from fingertip_model.solvers.event.system import ComplexArray, FloatArray, IntArray, Stats
 
@@ -24,7 +24,7 @@ __all__ = ["Constraints", "constraints", "first_zero"]
 
 # Samples per batch of the sweep. Rows join the sweep at a batch's start once their safe time
 # falls inside it, so a batch is how early a row may be sampled before it needs to be: the
-# first is small, later ones double up to the grid tables' reach (event_sweep.TABLE ** 2).
+# first is small, later ones double up to the grid tables' reach (sweep.TABLE ** 2).
 _BATCH_FIRST = 64
 _BATCH = 1024
 _TIME_TOL = 1e-13  # event location [s]
@@ -82,7 +82,7 @@ def first_zero(seg: Segment, horizon: float, rows: Constraints, stats: Stats, *,
     counts = np.zeros(2, dtype=np.int64)
     at_zero = np.zeros(a0.size, dtype=np.bool_)
     spec = seg.spec
-    hit = float(event_sweep.kernel()(
+    hit = float(sweep.kernel()(
         a0, a1, z, spec.lam_half, tol, step, horizon, spec.grid_lo,
         spec.grid_hi, _BATCH_FIRST, _BATCH, _TIME_TOL, skip_bound, at_zero, counts))
     stats.samples += int(counts[0])

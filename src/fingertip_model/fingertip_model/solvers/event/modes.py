@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fingertip_model.solvers import event_sweep
+from fingertip_model.solvers.event import sweep
 from fingertip_model.solvers.event.system import (
     ChainSystem,
     ComplexArray,
@@ -245,7 +245,7 @@ class Modes:
         lam = np.asarray(lam, dtype=np.complex128)
         vec = np.asarray(vec, dtype=np.complex128)
         half, weight = conjugate_half(lam)
-        lo, hi = event_sweep.grid_tables(lam[half], mode.step)
+        lo, hi = sweep.grid_tables(lam[half], mode.step)
         vel = vec[nf:, :]
         obs_modal = np.asarray(mode.obs @ vec, dtype=np.complex128)
         mode.spec = Spectral(
