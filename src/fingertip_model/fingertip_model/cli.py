@@ -24,6 +24,7 @@ import numpy as np
 from fingertip_model import simulate
 from fingertip_model.result import Result
 from fingertip_model.scene import SceneError, load_scene
+from fingertip_model.solvers import solver_options
 
 __all__ = ["ProgressBar", "main"]
 
@@ -106,13 +107,20 @@ def main(argv: list[str] | None = None) -> int:
     except SceneError as exc:
         print(f"fingertip-sim: invalid scene: {exc}", file=sys.stderr)
         return 2
+    try:
+        accepted = solver_options(args.solver)
+    except ValueError as exc:
+        print(f"fingertip-sim: {exc}", file=sys.stderr)
+        return 2
+    # What the solver accepts decides which of the flags reach it; --dt always does, so that a
+    # solver without a step says so.
     options: dict[str, Any] = {}
-    if args.solver in ("event", "quasistatic"):
+    if "output_step" in accepted:
         options["output_step"] = args.output_step
     if args.dt is not None:
         options["dt"] = args.dt
     bar = ProgressBar(f"{scene.name} ({args.solver})")
-    if args.solver == "event":
+    if "progress" in accepted:
         options["progress"] = bar
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))

@@ -114,9 +114,10 @@ def test_frictionless_edge_ends_slip_at_once_and_total_friction_flat_after_gross
 
 
 def test_unknown_option_is_refused() -> None:
-    with pytest.raises(ValueError, match="unknown options"):
+    want = r"^event solver: unknown option 'bogus' = 1; allowed: output_step, progress$"
+    with pytest.raises(ValueError, match=want):
         simulate(_single(), solver="event", bogus=1)
-    with pytest.raises(ValueError, match="allowed"):
+    with pytest.raises(ValueError, match=r"^solver: got 'no_such_solver'; allowed: \["):
         simulate(_single(), solver="no_such_solver")
 
 

@@ -1,5 +1,6 @@
 """solve_ivp (Radau, BDF, LSODA) with stick/slip events."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -60,8 +61,17 @@ def test_methods_agree_and_symmetry_holds_on_a_small_scene() -> None:
         np.testing.assert_allclose(r.sample(grid).total_friction, f0, rtol=0, atol=1e-5 * np.abs(f0).max())
 
 
-def test_massless_and_unknown_options_are_refused() -> None:
-    with pytest.raises(ValueError, match="unknown"):
+def test_massless_chain_bad_method_and_unknown_options_are_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    want = (r"^radau solver: unknown option 'tol' = 0\.001; allowed: rtol, atol, record_dt, duration, "
+            r"max_events, max_step$")
+    with pytest.raises(ValueError, match=want):
         simulate(_single(), solver="radau", tol=1e-3)
-    with pytest.raises(ValueError, match="method"):
+    with pytest.raises(ValueError, match=r"^method = 'rk45': allowed \['bdf', 'lsoda', 'radau'\]$"):
         solve_ivp_events(_single(), method="rk45")
+    # A scene's density is > 0: the massless chain (a DAE) is given to the solver directly.
+    chain = Chain.from_scene(_single())
+    massless = dataclasses.replace(chain, mass=np.zeros(chain.n))
+    monkeypatch.setattr(Chain, "from_scene", staticmethod(lambda _scene: massless))
+    with pytest.raises(ValueError, match=r"^radau: every mass must be > 0 \(the massless chain is a DAE; "
+                                         r"use 'stepper' or 'quasistatic'\)$"):
+        simulate(_single(), solver="radau")

@@ -1,6 +1,8 @@
 """The naive paper-style explicit scheme: right where it can be, and failing where it must."""
 
+import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -59,10 +61,23 @@ def test_symmetric_scene_stays_symmetric() -> None:
     np.testing.assert_array_equal(r.first_slip_time, r.first_slip_time[::-1])
 
 
-def test_python_kernel_agrees_and_massless_is_refused() -> None:
+def test_python_kernel_agrees() -> None:
     scene = load_scene("paper").replace(duration=0.6)
     a = simulate(scene, solver="naive", dt=1e-4)
     b = simulate(scene, solver="naive", dt=1e-4, backend="python")
     np.testing.assert_allclose(a.position, b.position, rtol=0, atol=1e-15)
-    with pytest.raises(ValueError, match="unknown"):
-        simulate(scene, solver="naive", step=1e-4)
+
+
+def test_massless_chain_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    # A scene's density is > 0, so the massless chain (m = 0: the quasi-static limit, which the
+    # explicit scheme cannot step) is given to the solver directly.
+    scene = load_scene("paper").replace(duration=0.1)
+    chain = Chain.from_scene(scene)
+    massless = dataclasses.replace(chain, mass=np.zeros(chain.n))
+    monkeypatch.setattr(Chain, "from_scene", staticmethod(lambda _scene: massless))
+    want = ("naive: the explicit scheme needs every mass > 0 (use 'stepper' or 'quasistatic' for the "
+            "massless limit)")
+    with pytest.raises(ValueError, match=f"^{re.escape(want)}$"):
+        simulate(scene, solver="naive", dt=1e-4)
+    # The stepper is the tool the message names: it steps the same chain.
+    assert simulate(scene, solver="stepper", dt=1e-3).time[-1] == pytest.approx(0.1)

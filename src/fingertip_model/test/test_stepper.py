@@ -243,7 +243,9 @@ def test_bad_arguments_are_refused() -> None:
         OnlineStepper(chain, 1e-3, theta=0.3)
     with pytest.raises(ValueError, match="backend"):
         OnlineStepper(chain, 1e-3, backend="fortran")  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="unknown"):
+    want = (r"^stepper solver: unknown option 'dtt' = 0\.001; allowed: dt, theta, duration, record_every, "
+            r"backend$")
+    with pytest.raises(ValueError, match=want):
         simulate(load_scene("paper"), solver="stepper", dtt=1e-3)
 
 

@@ -40,7 +40,7 @@ from fingertip_model.chain import Chain
 from fingertip_model.energy import EnergyBalance, stored_energy
 from fingertip_model.result import Result, gross_slip_time
 from fingertip_model.scene import Scene
-from fingertip_model.solvers import register
+from fingertip_model.solvers import keyword_options, register
 
 __all__ = ["solve_ivp_events"]
 
@@ -141,21 +141,6 @@ def _events(sys_: _System, state: IntArray,
     return events, meaning
 
 
-@register("radau")
-def solve_radau(scene: Scene, /, **options: Any) -> Result:
-    return solve_ivp_events(scene, method="radau", **options)
-
-
-@register("bdf")
-def solve_bdf(scene: Scene, /, **options: Any) -> Result:
-    return solve_ivp_events(scene, method="bdf", **options)
-
-
-@register("lsoda")
-def solve_lsoda(scene: Scene, /, **options: Any) -> Result:
-    return solve_ivp_events(scene, method="lsoda", **options)
-
-
 def solve_ivp_events(
     scene: Scene,
     /,
@@ -167,7 +152,6 @@ def solve_ivp_events(
     duration: float | None = None,
     max_events: int = 100_000,
     max_step: float = math.inf,
-    **unknown: Any,
 ) -> Result:
     """Solve a scene with ``solve_ivp`` and restarts at every stick/slip event.
 
@@ -175,9 +159,6 @@ def solve_ivp_events(
     displacements, that times the slowest angular frequency on velocities), ``record_dt`` [s]
     (output grid; event times are added to it), ``duration`` [s], ``max_events``, ``max_step``.
     """
-    if unknown:
-        raise ValueError(f"ivp option {sorted(unknown)[0]!r}: unknown; allowed: method, rtol, atol, "
-                         "record_dt, duration, max_events, max_step")
     if method not in _METHODS:
         raise ValueError(f"method = {method!r}: allowed {sorted(_METHODS)}")
     if not (rtol > 0.0 and math.isfinite(rtol)):
@@ -289,3 +270,22 @@ def solve_ivp_events(
         energy=energy,
         stats={"method": method, "rtol": rtol, "events": events_done, "rhs_evaluations": rhs_evals},
     )
+
+
+# The three registered methods take every option of solve_ivp_events but the method itself.
+_IVP_OPTIONS = keyword_options(solve_ivp_events, exclude=("method",))
+
+
+@register("radau", options=_IVP_OPTIONS)
+def solve_radau(scene: Scene, /, **options: Any) -> Result:
+    return solve_ivp_events(scene, method="radau", **options)
+
+
+@register("bdf", options=_IVP_OPTIONS)
+def solve_bdf(scene: Scene, /, **options: Any) -> Result:
+    return solve_ivp_events(scene, method="bdf", **options)
+
+
+@register("lsoda", options=_IVP_OPTIONS)
+def solve_lsoda(scene: Scene, /, **options: Any) -> Result:
+    return solve_ivp_events(scene, method="lsoda", **options)

@@ -25,7 +25,6 @@ A run that diverges stops at the first non-finite or absurd state (|X| above
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -154,15 +153,11 @@ def solve_naive(
     restick: bool = False,
     record_every: int | None = None,
     backend: Backend | None = None,
-    **unknown: Any,
 ) -> Result:
     """Explicit paper-style solution of a scene. Options: ``dt`` [s] (must be below
     :func:`stability_limit`, else the run diverges and says so), ``duration`` [s],
     ``restick``, ``record_every``, ``backend`` ("numba" or "python"; default numba where it
     imports)."""
-    if unknown:
-        raise ValueError(f"naive option {sorted(unknown)[0]!r}: unknown; allowed: "
-                         "dt, duration, restick, record_every, backend")
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f"dt = {dt!r} s: must be a finite positive step")
     kernel = kernel_for(_naive_kernel, resolve_backend(backend))

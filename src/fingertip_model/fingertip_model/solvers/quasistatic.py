@@ -214,10 +214,8 @@ class _Quasistatic:
 
 
 @register("quasistatic")
-def solve_quasistatic(scene: Scene, /, *, output_step: float = 1e-3, **unknown: Any) -> Result:
+def solve_quasistatic(scene: Scene, /, *, output_step: float = 1e-3) -> Result:
     """Massless limit of the chain (dashpots ignored); exact events; sampled on output_step."""
-    if unknown:
-        raise ValueError(f"quasistatic solver: unknown options {sorted(unknown)}; allowed: output_step")
     if not output_step > 0.0:
         raise ValueError(f"output_step: got {output_step!r}; allowed: > 0 s")
     chain = Chain.from_scene(scene)

@@ -9,7 +9,6 @@ samples for small steps). First-slip and gross-slip times are the stepper's own 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
@@ -43,7 +42,6 @@ def solve_stepper(
     duration: float | None = None,
     record_every: int | None = None,
     backend: Backend | None = None,
-    **unknown: Any,
 ) -> Result:
     """Moreau-Jean fixed-step solution of a scene (see fingertip_model.stepping).
 
@@ -51,9 +49,6 @@ def solve_stepper(
     0.5: energy-conserving, undamped high modes), ``duration`` [s] (default the scene's),
     ``record_every`` (steps between samples), ``backend`` ("numba" or "python").
     """
-    if unknown:
-        raise ValueError(f"stepper option {sorted(unknown)[0]!r}: unknown; allowed: "
-                         "dt, theta, duration, record_every, backend")
     t_end = scene.duration if duration is None else float(duration)
     if not (math.isfinite(t_end) and t_end > 0.0):
         raise ValueError(f"duration = {t_end!r} s: must be finite and > 0")

@@ -206,11 +206,9 @@ class EventSolver:
 
 @register("event")
 def solve_event(scene: Scene, /, *, output_step: float = 1e-3,
-                progress: Callable[[float], None] | None = None, **unknown: Any) -> Result:
+                progress: Callable[[float], None] | None = None) -> Result:
     """Event-driven reference solver; the result is sampled on a uniform grid of output_step
     (plus exact sample() at any other times)."""
-    if unknown:
-        raise ValueError(f"event solver: unknown options {sorted(unknown)}; allowed: output_step, progress")
     if not output_step > 0.0:
         raise ValueError(f"output_step: got {output_step!r}; allowed: > 0 s")
     chain = Chain.from_scene(scene)
