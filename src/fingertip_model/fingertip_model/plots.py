@@ -126,7 +126,17 @@ def _fluctuation(run: Result, reference: Result) -> dict[str, float]:
 
 
 def refinement_study(reference: Result, runs: Sequence[Result], path: Path) -> list[dict[str, float]]:
-    """Plot and return how runs of one solver at several steps (stats["dt"]) deviate from the reference."""
+    """Plot and return how runs of one solver at several steps (stats["dt"]) deviate from the reference.
+
+    The measure is each run's deviation from the converged reference (the event solver, sampled
+    exactly at the run's own times), RMS and largest, on the rising part before the reference's
+    t_A; the RMS second difference (step-to-step wiggle) and t_A are reported beside it. That is
+    what a convergence study needs: a convergent scheme's deviation falls with the step and a
+    non-convergent one's does not, and fluctuations the model really has are in the reference,
+    so they count as zero error. A roughness measure of the run alone (e.g. its deviation from a
+    moving average) cannot tell those apart: it charges physical fluctuations as error, depends
+    on the window, and misses a smooth error of any size, such as a t_A that moves with dt.
+    """
     rows = [{"dt_s": float(r.stats["dt"]), **_fluctuation(r, reference)} for r in runs]
     solver = runs[0].solver if runs else "?"
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
