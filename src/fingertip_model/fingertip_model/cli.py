@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import shutil
 import sys
 import tempfile
@@ -22,6 +21,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from fingertip_model import simulate
+from fingertip_model.jsonsafe import json_safe
 from fingertip_model.result import Result
 from fingertip_model.scene import SceneError, load_scene
 from fingertip_model.solvers import solver_options
@@ -77,16 +77,6 @@ def _write_csv(result: Result, path: Path) -> None:
             writer.writerow([f"{v:.12g}" for v in row])
 
 
-def _json_safe(obj: Any) -> Any:
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    return obj
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="fingertip-sim", description=__doc__.splitlines()[0])
     parser.add_argument("scene", help="a scene YAML file or a shipped scene name (e.g. 'paper')")
@@ -134,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
         summary = result.summary()
         summary["scene"] = scene.to_mapping()
         summary["wall_seconds"] = wall
-        (tmp / "result.json").write_text(json.dumps(_json_safe(summary), indent=1, allow_nan=False),
+        (tmp / "result.json").write_text(json.dumps(json_safe(summary), indent=1, allow_nan=False),
                                          encoding="utf-8")
         _write_csv(result, tmp / "timeseries.csv")
         if not args.no_plots:

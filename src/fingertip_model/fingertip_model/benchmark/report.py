@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from fingertip_model.jsonsafe import json_safe
+
 __all__ = ["targets", "write_all"]
 
 _AXES = [("first_slip", "max first-slip time error [s]"), ("gross_slip", "t_A error [s]"),
@@ -16,22 +18,6 @@ _AXES = [("first_slip", "max first-slip time error [s]"), ("gross_slip", "t_A er
          ("energy_residual", "energy residual (rel.)"), ("wrong_state", "fraction of time in wrong state"),
          ("events", "missing + extra stick/slip events"), ("creep", "creep of held ends [m]")]
 _FLOOR = 1e-16  # where an error of exactly 0 is drawn on a log axis
-
-
-def _json_safe(obj: Any) -> Any:
-    if isinstance(obj, float):
-        if math.isnan(obj):
-            return None
-        if math.isinf(obj):
-            return "inf" if obj > 0 else "-inf"
-        return obj
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if hasattr(obj, "item") and callable(obj.item):
-        return _json_safe(obj.item())
-    return obj
 
 
 def _num(x: Any) -> float:
@@ -684,7 +670,7 @@ def write_all(report: dict[str, Any], out: Path, command: str) -> list[str]:
     out.mkdir(parents=True, exist_ok=True)
     report["targets"] = targets(report)
     files = _plots(report, out)
-    (out / "results.json").write_text(json.dumps(_json_safe(report), indent=1, sort_keys=True) + "\n",
-                                      encoding="utf-8")
+    text = json.dumps(json_safe(report), indent=1, sort_keys=True, allow_nan=False)
+    (out / "results.json").write_text(text + "\n", encoding="utf-8")
     (out / "README.md").write_text(_readme(report, files, command), encoding="utf-8")
     return ["results.json", "README.md", *files]
