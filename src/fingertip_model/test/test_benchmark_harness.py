@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fingertip_model.benchmark import harness
+from fingertip_model.benchmark import harness, peers
 from fingertip_model.benchmark.floor import _explicit_steps
 from fingertip_model.benchmark.measures import (
     _creep,
@@ -219,8 +219,7 @@ def test_stability_scenes_are_valid_and_cover_the_issue() -> None:
 
 
 def test_reduced_benchmark_writes_a_well_formed_report(tmp_path: Path) -> None:
-    cfg = Config(quick=True, peers=False, stability=True, growth=True, log=lambda _m: None,
-                 extra={"install": False})
+    cfg = Config(quick=True, peers=False, stability=True, growth=True, log=lambda _m: None)
     report = run_benchmark(cfg)
     files = write_all(report, tmp_path, "python -m fingertip_model.benchmark --quick")
     for name in ("results.json", "README.md", "work_precision_first_slip.png"):
@@ -253,3 +252,21 @@ def test_headline_goes_between_the_markers_only(tmp_path: Path) -> None:
     plain.write_text("no markers here\n", encoding="utf-8")
     assert not update_headline(plain, report)
     assert plain.read_text(encoding="utf-8") == "no markers here\n"
+
+
+def test_missing_peers_are_skipped_with_the_reason_and_nothing_is_installed(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    def no_subprocess(*args: object, **kwargs: object) -> None:
+        raise AssertionError(f"prepare_peers ran {args!r} without install=True")
+
+    monkeypatch.setattr(peers.subprocess, "run", no_subprocess)
+    monkeypatch.setattr(peers, "mujoco_version", lambda: None)
+    reason = "/usr/bin/python3: No module named 'siconos'"
+    monkeypatch.setattr(peers, "siconos_status", lambda: (False, reason))
+    info = peers.prepare_peers(install=False, log=lambda _m: None)
+    mj, sc = info["mujoco"], info["siconos"]
+    assert mj["status"] == sc["status"] == "skipped" and not mj["available"] and not sc["available"]
+    assert not mj["installed_now"] and not sc["installed_now"]
+    assert mj["message"] == f"not installed ({peers.MUJOCO_PIN}; the benchmark installs it with --install)"
+    assert sc["message"] == (f"not installed ({reason}; the benchmark installs python3-siconos with "
+                             "apt-get with --install)")

@@ -17,7 +17,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="reduced run (few points, small N): the test's")
     p.add_argument("--out", type=Path, default=None, help="report folder (default docs/benchmarks/)")
     p.add_argument("--no-peers", action="store_true", help="leave out MuJoCo and Siconos")
-    p.add_argument("--no-install", action="store_true", help="do not install missing peers")
+    p.add_argument("--install", action="store_true",
+                   help="install missing peers (MuJoCo with pip, Siconos with apt-get); without it a "
+                        "missing peer is skipped and the report says why")
     p.add_argument("--no-stability", action="store_true", help="leave out the stability matrix")
     p.add_argument("--no-growth", action="store_true", help="leave out the cost-growth study")
     p.add_argument("--solvers", default=None,
@@ -47,8 +49,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[{time.perf_counter() - t0:7.1f} s] {msg}", flush=True)
 
     cfg = Config(quick=args.quick, peers=not args.no_peers, stability=not args.no_stability,
-                 growth=not args.no_growth, log=log, solvers=solvers,
-                 extra={"install": not args.no_install})
+                 growth=not args.no_growth, log=log, solvers=solvers, install=args.install)
     report = run_benchmark(cfg)
     report["elapsed_command_wall_s"] = time.perf_counter() - t0
     command = "python -m fingertip_model.benchmark " + " ".join(args_list)

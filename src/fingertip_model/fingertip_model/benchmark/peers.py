@@ -1,9 +1,11 @@
-"""Installing and describing the peers (MuJoCo, Siconos). Benchmark dependencies only.
+"""Finding, and on request installing, the peers (MuJoCo, Siconos). Benchmark dependencies only.
 
-MuJoCo goes into the interpreter running the benchmark (the project's .venv) with pip, at
-the pinned version; Siconos comes from Debian (``apt-get install -y python3-siconos``) for
-the system Python. When an install is impossible (no network, not root) the peer is marked
-unavailable with the installer's own message, and the run goes on without it.
+Nothing is installed unless asked (``install=True``, the benchmark's ``--install``): a peer
+that is not there is reported as skipped, with the reason and how to get it. Asked, MuJoCo
+goes into the interpreter running the benchmark (the project's .venv) with pip, at the pinned
+version, and Siconos comes from Debian (``apt-get install -y python3-siconos``) for the system
+Python; when an install is impossible (no network, not root) the peer is skipped with the
+installer's own message, and the run goes on without it.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ def _tail(text: str) -> str:
 
 def _mujoco(install: bool, log: Callable[[str], None]) -> dict[str, Any]:
     info: dict[str, Any] = {"pin": MUJOCO_PIN, "installed_now": False}
+    if mujoco_version() is None and not install:
+        info["message"] = f"not installed ({MUJOCO_PIN}; the benchmark installs it with --install)"
     if mujoco_version() is None and install:
         log(f"  installing {MUJOCO_PIN} into {sys.prefix} ...")
         proc = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", MUJOCO_PIN],
@@ -42,9 +46,10 @@ def _mujoco(install: bool, log: Callable[[str], None]) -> dict[str, Any]:
             importlib.invalidate_caches()
     version = mujoco_version()
     info["available"] = version is not None
+    info["status"] = "ok" if version is not None else "skipped"
     info["version"] = version
     if version is None and "message" not in info:
-        info["message"] = "not installed (run without --no-install to install it)"
+        info["message"] = "not importable after the install"
     info["settings"] = MujocoSettings().to_json()
     return info
 
@@ -52,6 +57,9 @@ def _mujoco(install: bool, log: Callable[[str], None]) -> dict[str, Any]:
 def _siconos(install: bool, log: Callable[[str], None]) -> dict[str, Any]:
     info: dict[str, Any] = {"package": "python3-siconos (Debian)", "installed_now": False}
     ok, detail = siconos_status()
+    if not ok and not install:
+        info["message"] = (f"not installed ({detail}; the benchmark installs python3-siconos with "
+                           "apt-get with --install)")
     if not ok and install:
         if shutil.which("apt-get") is None:
             info["message"] = "apt-get not found: python3-siconos cannot be installed here"
@@ -68,6 +76,7 @@ def _siconos(install: bool, log: Callable[[str], None]) -> dict[str, Any]:
                 info["installed_now"] = True
             ok, detail = siconos_status()
     info["available"] = ok
+    info["status"] = "ok" if ok else "skipped"
     if ok:
         info["version"] = detail
     else:
@@ -78,5 +87,5 @@ def _siconos(install: bool, log: Callable[[str], None]) -> dict[str, Any]:
 
 
 def prepare_peers(*, install: bool, log: Callable[[str], None]) -> dict[str, Any]:
-    """Install the peers where needed and possible; their versions, settings or why not."""
+    """The peers' versions and settings, or why each is skipped; installs missing ones if asked."""
     return {"mujoco": _mujoco(install, log), "siconos": _siconos(install, log)}

@@ -128,6 +128,9 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
         (st_series[0] if st_series else "stepper")
     st_cost, st_note = st_costs.get(st_key, (None, "no finished run"))
     mj_cost, mj_note = _cost_at(wp, "mujoco", "trajectory", level)
+    mj_peer = report.get("peers", {}).get("mujoco", {})
+    if mj_cost is None and mj_peer and not mj_peer.get("available"):
+        mj_note = f"skipped: {mj_peer.get('message', 'not available')}"
     if st_cost is not None and mj_cost is not None:
         ratio = mj_cost / st_cost
         out.append({"target": "online stepper >= 10x faster than MuJoCo at trajectory error 1e-6",
@@ -616,7 +619,7 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                      "step (`efc_state`, QUADRATIC = inside the friction bound) until every end has slipped "
                      "once, on the same deterministic trajectory.")
     else:
-        parts.append(f"- MuJoCo: not available: {mj.get('message', 'not tried')}")
+        parts.append(f"- MuJoCo: skipped: {mj.get('message', 'not tried')}")
     sc = peers.get("siconos", {})
     if sc.get("available"):
         parts.append(f"- Siconos ({sc['version']}), system Python in a subprocess: LagrangianLinearTIDS, "
@@ -624,7 +627,7 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                      "(impulses), Relay one-step problem with Lemke. CPU is the worker's stepping loop "
                      "(Python drives each step, as Siconos' Python users do).")
     else:
-        parts.append(f"- Siconos: not available: {sc.get('message', 'not tried')}")
+        parts.append(f"- Siconos: skipped: {sc.get('message', 'not tried')}")
     parts.append("- scipy `solve_ivp` (Radau, BDF, LSODA) with events: the model's `radau`/`bdf`/`lsoda` "
                  "solvers, rows above.\n")
     fails = [(r["label"], _why(r) + _cause(r["solver"], r, {"duration_s": 3.0}))

@@ -17,7 +17,7 @@ import tempfile
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +48,8 @@ __all__ = ["Config", "health", "run_benchmark"]
 
 @dataclass(frozen=True)
 class Config:
-    """What to run. ``quick`` is the reduced run of the test (few points, small N)."""
+    """What to run. ``quick`` is the reduced run of the test (few points, small N); ``install``
+    lets the run install missing peers (otherwise they are skipped, with the reason)."""
 
     quick: bool = False
     peers: bool = True
@@ -56,7 +57,7 @@ class Config:
     growth: bool = True
     log: Callable[[str], None] = print
     solvers: tuple[str, ...] = ("event", "stepper", "naive", "radau", "bdf", "lsoda", "quasistatic")
-    extra: dict[str, Any] = field(default_factory=dict)
+    install: bool = False
 
 
 class _TimeoutError(Exception):
@@ -239,6 +240,11 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
     rows: list[dict[str, Any]] = []
     if not cfg.peers:
         return rows
+    for name in ("mujoco", "siconos"):
+        info = peers.get(name, {})
+        if not info.get("available"):
+            rows.append({"solver": name, "series": name, "options": {}, "label": name, "status": "skipped",
+                         "message": f"skipped: {info.get('message', 'not available')}"})
     q = cfg.quick
     if peers.get("mujoco", {}).get("available"):
         steps = [1e-4] if q else [1e-4, 5e-5, 2e-5, 1e-5, 5e-6]
@@ -694,7 +700,7 @@ def run_benchmark(cfg: Config) -> dict[str, Any]:
                                          "mujoco_timing_cap_s": MUJOCO_TIMING_CAP_S,
                                          "mujoco_accuracy_cap_s": MUJOCO_ACCURACY_CAP_S}}
     cfg.log("peers ...")
-    peers = prepare_peers(install=cfg.extra.get("install", True), log=cfg.log) if cfg.peers else {}
+    peers = prepare_peers(install=cfg.install, log=cfg.log) if cfg.peers else {}
     report["peers"] = peers
     scene = paper_scene()
     if cfg.quick:
