@@ -13,12 +13,12 @@ measured (a Python loop is not a floor).
 from __future__ import annotations
 
 import time
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fingertip_model._jit import NUMBA_AVAILABLE, compiled
+from fingertip_model.benchmark.records import FloorTiming
 
 __all__ = ["explicit_floor_ns"]
 
@@ -57,7 +57,7 @@ def _explicit_steps(  # noqa: PLR0917 - a numba kernel takes its arrays position
     return s
 
 
-def explicit_floor_ns(n: int, steps: int, *, repeats: int = 5) -> dict[str, Any] | None:
+def explicit_floor_ns(n: int, steps: int, *, repeats: int = 5) -> FloorTiming | None:
     """Median CPU nanoseconds per cantilever per explicit step at ``n`` ends (None w/o numba)."""
     if not NUMBA_AVAILABLE:
         return None

@@ -22,11 +22,13 @@ import subprocess
 import sys
 import time
 import traceback
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from importlib import metadata
 from multiprocessing.connection import Connection
-from typing import Any, TypeVar
+from typing import Any, Generic, TypeVar
+
+from fingertip_model.benchmark.records import CpuTiming, Machine, PeakMemory
 
 __all__ = ["Outcome", "Timing", "isolated", "isolated_many", "machine", "peak_memory", "time_cpu"]
 
@@ -41,7 +43,7 @@ class Timing:
     runs: tuple[float, ...]
     warmup: float
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> CpuTiming:
         return {"median_s": self.median, "runs_s": list(self.runs), "warmup_s": self.warmup}
 
 
@@ -68,14 +70,13 @@ def time_cpu(fn: Callable[[], T], *, repeats: int = 5, budget_s: float = 5.0,
 
 
 @dataclass(frozen=True)
-class Outcome:
-    """What an isolated call gave: status "ok", "timeout", "error" or "crashed"."""
+class Outcome(Generic[T]):
+    """What an isolated call gave: status "ok" (with its value), "timeout", "error" or "crashed"."""
 
     status: str
-    value: Any = None
+    value: T | None = None
     message: str = ""
     wall_s: float = 0.0
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 def _child(conn: Connection, fn: Callable[[], Any]) -> None:
@@ -89,7 +90,7 @@ def _child(conn: Connection, fn: Callable[[], Any]) -> None:
         conn.close()
 
 
-def isolated(fn: Callable[[], Any], timeout_s: float) -> Outcome:
+def isolated(fn: Callable[[], T], timeout_s: float) -> Outcome[T]:
     """Call ``fn`` in a forked child, killed after ``timeout_s`` wall seconds.
 
     The value must be picklable (keep it small: measures and timings, not whole results).
@@ -119,13 +120,13 @@ def isolated(fn: Callable[[], Any], timeout_s: float) -> Outcome:
     return Outcome(status, value, message, wall)
 
 
-def isolated_many(tasks: list[tuple[str, Callable[[], Any]]], timeout_s: float,
-                  workers: int) -> dict[str, Outcome]:
+def isolated_many(tasks: Sequence[tuple[str, Callable[[], T]]], timeout_s: float,
+                  workers: int) -> dict[str, Outcome[T]]:
     """Like :func:`isolated` for many calls, ``workers`` children at a time, each with its own cap."""
     ctx = mp.get_context("fork")
     pending = list(tasks)
     running: list[tuple[str, Any, Connection, float]] = []
-    done: dict[str, Outcome] = {}
+    done: dict[str, Outcome[T]] = {}
     while pending or running:
         while pending and len(running) < max(1, workers):
             key, fn = pending.pop(0)
@@ -202,8 +203,8 @@ print(json.dumps({"tracemalloc_peak_bytes": peak, "maxrss_kib": rss, "baseline_m
 """
 
 
-def peak_memory(scene_fields: dict[str, Any], solver: str, options: dict[str, Any],
-                timeout_s: float, *, warm: bool = True) -> dict[str, Any]:
+def peak_memory(scene_fields: dict[str, Any], solver: str, options: Mapping[str, object],
+                timeout_s: float, *, warm: bool = True) -> PeakMemory:
     """Peak memory of one ``simulate`` call in a fresh interpreter (``solver="online"``: an
     ``OnlineStepper`` stepped with ``step()`` over the scene, the model node's path, no record).
 
@@ -222,7 +223,7 @@ def peak_memory(scene_fields: dict[str, Any], solver: str, options: dict[str, An
     if proc.returncode != 0:
         tail = proc.stderr.strip().splitlines()[-1:] or ["no output"]
         return {"status": "error", "message": tail[0]}
-    out: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
+    out: PeakMemory = json.loads(proc.stdout.strip().splitlines()[-1])
     out["status"] = "ok"
     return out
 
@@ -245,7 +246,7 @@ def _cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
-def machine() -> dict[str, Any]:
+def machine() -> Machine:
     """The facts a reader needs to weigh the timings."""
     affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     try:

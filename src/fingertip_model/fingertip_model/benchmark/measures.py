@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
+from fingertip_model.benchmark.records import ErrorFigures
 from fingertip_model.result import Result
 
 __all__ = ["Errors", "compare", "default_grid", "stick_slip_events"]
@@ -49,14 +50,14 @@ class Errors:
     creep: float               # largest peak-to-peak motion of an end while the ref holds it [m]
     slip_order_equal: bool     # the order of first slip (ties within the event window) agrees
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> ErrorFigures:
         out: dict[str, Any] = {}
         for key, value in asdict(self).items():
             if isinstance(value, float) and not math.isfinite(value):
                 out[key] = None if math.isnan(value) else "inf"
             else:
                 out[key] = value
-        return out
+        return cast(ErrorFigures, out)
 
 
 def default_grid(duration: float, points: int = 3001) -> FloatArray:

@@ -13,7 +13,7 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import TypedDict
 
 import numpy as np
 
@@ -27,6 +27,22 @@ __all__ = ["SYSTEM_PYTHON", "siconos_status", "solve_siconos"]
 
 SYSTEM_PYTHON = "/usr/bin/python3"
 _WORKER = Path(__file__).with_name("siconos_worker.py")
+
+
+class _Job(TypedDict):
+    """What the worker reads (``siconos_worker.main``): the chain, the drive and the step."""
+
+    mass: list[float]
+    stiffness: list[list[float]]
+    damping: list[list[float]]
+    bending_stiffness: list[float]
+    bending_damping: list[float]
+    limit: list[float]
+    velocity: float
+    dt: float
+    theta: float
+    duration: float
+    max_samples: int
 
 
 def _system_python() -> str | None:
@@ -68,7 +84,7 @@ def solve_siconos(scene: Scene, *, dt: float, theta: float = 0.5, timeout_s: flo
     if python is None:
         raise RuntimeError("siconos peer: no system Python (/usr/bin/python3)")
     chain = Chain.from_scene(scene)
-    job: dict[str, Any] = {
+    job: _Job = {
         "mass": chain.mass.tolist(), "stiffness": chain.stiffness_matrix().tolist(),
         "damping": chain.damping_matrix().tolist(),
         "bending_stiffness": chain.bending_stiffness.tolist(),

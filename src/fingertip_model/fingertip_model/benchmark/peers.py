@@ -16,10 +16,10 @@ import shutil
 import subprocess
 import sys
 from collections.abc import Callable
-from typing import Any
 
 from fingertip_model.benchmark.peer_mujoco import MujocoSettings, mujoco_version
 from fingertip_model.benchmark.peer_siconos import siconos_status
+from fingertip_model.benchmark.records import PeerInfo, Peers
 
 __all__ = ["MUJOCO_PIN", "prepare_peers"]
 
@@ -31,8 +31,8 @@ def _tail(text: str) -> str:
     return lines[-1] if lines else "no output"
 
 
-def _mujoco(install: bool, log: Callable[[str], None]) -> dict[str, Any]:
-    info: dict[str, Any] = {"pin": MUJOCO_PIN, "installed_now": False}
+def _mujoco(install: bool, log: Callable[[str], None]) -> PeerInfo:
+    info: PeerInfo = {"pin": MUJOCO_PIN, "installed_now": False}
     if mujoco_version() is None and not install:
         info["message"] = f"not installed ({MUJOCO_PIN}; the benchmark installs it with --install)"
     if mujoco_version() is None and install:
@@ -54,8 +54,8 @@ def _mujoco(install: bool, log: Callable[[str], None]) -> dict[str, Any]:
     return info
 
 
-def _siconos(install: bool, log: Callable[[str], None]) -> dict[str, Any]:
-    info: dict[str, Any] = {"package": "python3-siconos (Debian)", "installed_now": False}
+def _siconos(install: bool, log: Callable[[str], None]) -> PeerInfo:
+    info: PeerInfo = {"package": "python3-siconos (Debian)", "installed_now": False}
     ok, detail = siconos_status()
     if not ok and not install:
         info["message"] = (f"not installed ({detail}; the benchmark installs python3-siconos with "
@@ -86,6 +86,6 @@ def _siconos(install: bool, log: Callable[[str], None]) -> dict[str, Any]:
     return info
 
 
-def prepare_peers(*, install: bool, log: Callable[[str], None]) -> dict[str, Any]:
+def prepare_peers(*, install: bool, log: Callable[[str], None]) -> Peers:
     """The peers' versions and settings, or why each is skipped; installs missing ones if asked."""
     return {"mujoco": _mujoco(install, log), "siconos": _siconos(install, log)}

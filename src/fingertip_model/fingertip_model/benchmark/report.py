@@ -4,11 +4,22 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
+from fingertip_model.benchmark.records import (
+    Cell,
+    CostGrowth,
+    Facts,
+    MemoryRow,
+    Report,
+    Stats,
+    Target,
+    WorkPrecisionRow,
+)
 from fingertip_model.jsonsafe import json_safe
 
 __all__ = ["targets", "write_all"]
@@ -20,15 +31,19 @@ _AXES = [("first_slip", "max first-slip time error [s]"), ("gross_slip", "t_A er
 _FLOOR = 1e-16  # where an error of exactly 0 is drawn on a log axis
 
 
-def _num(x: Any) -> float:
+C = TypeVar("C", bound=Cell)
+
+
+def _num(x: object) -> float:
+    """A figure as a float: None (NaN as JSON writes it) is NaN, "inf" is inf."""
     if x is None:
         return math.nan
-    if x == "inf":
-        return math.inf
-    return float(x)
+    if isinstance(x, str | int | float):
+        return float(x)
+    raise TypeError(f"not a figure: {x!r}")
 
 
-def _fmt(x: Any, digits: int = 3) -> str:
+def _fmt(x: object, digits: int = 3) -> str:
     v = _num(x)
     if math.isnan(v):
         return "n/a"
@@ -39,29 +54,31 @@ def _fmt(x: Any, digits: int = 3) -> str:
     return f"{v:.{digits}g}"
 
 
-def _err(cell: dict[str, Any], axis: str) -> float:
-    e = cell.get("errors") or {}
+def _err(cell: Cell, axis: str) -> float:
+    e = cell.get("errors")
+    if e is None:
+        return math.nan
     if axis == "events":
-        if not e:
-            return math.nan
         return float(e["missing_events"] + e["extra_events"])
-    return _num(e.get(axis))
+    figures: Mapping[str, object] = e
+    return _num(figures.get(axis))
 
 
-def _ok_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def _ok_rows(rows: Sequence[C]) -> list[C]:
     return [r for r in rows if r.get("status") == "ok" and "cpu" in r]
 
 
-def _series(cell: dict[str, Any]) -> str:
+def _series(cell: WorkPrecisionRow) -> str:
     """The line a work-precision row belongs to (the solver, or e.g. 'stepper theta=0.5')."""
     return str(cell.get("series") or cell["solver"])
 
 
-def _cpu(cell: dict[str, Any]) -> float:
+def _cpu(cell: Cell) -> float:
     return float(cell["cpu"]["median_s"])
 
 
-def _cost_at(rows: list[dict[str, Any]], solver: str, axis: str, level: float) -> tuple[float | None, str]:
+def _cost_at(rows: list[WorkPrecisionRow], solver: str, axis: str, level: float
+             ) -> tuple[float | None, str]:
     """CPU to reach error <= level: log-log interpolation between the two bracketing runs."""
     pts = sorted((_cpu(r), _err(r, axis)) for r in _ok_rows(rows) if _series(r) == solver
                  and math.isfinite(_err(r, axis)))
@@ -82,9 +99,9 @@ def _cost_at(rows: list[dict[str, Any]], solver: str, axis: str, level: float) -
     return cheapest[0], "measured"
 
 
-def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
+def targets(report: Report) -> list[Target]:
     """Each target of the issue with the measured figure and met / not met."""
-    out: list[dict[str, Any]] = []
+    out: list[Target] = []
     wp = report.get("work_precision", [])
     ref = report.get("reference", {})
     ev = [r for r in _ok_rows(wp) if r["solver"] == "event"]
@@ -153,10 +170,9 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
                     "measured": f"stepper ({others}); MuJoCo: "
                                 f"{mj_note if mj_cost is None else f'{mj_cost:.3g} s'}{detail}",
                     "met": False})
-    ex = report.get("explicit", {})
-    big = ex.get("largest") or {}
-    if big.get("floor_ns"):
-        r1 = big["ratio"]
+    ex = report.get("explicit")
+    if ex is not None and ex["largest"].get("floor_ns"):
+        r1 = ex["largest"]["ratio"]
         per_n = "; ".join(f"n = {r['n']}: {r['stepper_ns']:.3g} vs {r['floor_ns']:.3g} ns ({r['ratio']:.3g}x)"
                           for r in ex["rows"] if r.get("floor_ns"))
         out.append({"target": "stepper cost per cantilever per step within 3x of an explicit step",
@@ -176,9 +192,23 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
                     "measured": f"{v * 1e6:.3g} us per OnlineStepper.step at dt = 1 ms ({big_key}, "
                                 f"n = {onl[big_key]['n']})",
                     "met": v < 200e-6 and onl[big_key]["n"] >= 2001})
-    cg = report.get("cost_growth", {})
-    exp = cg.get("exponents", {}).get("stepper", {})
-    if exp.get("exponent") is not None:
+    cg = report.get("cost_growth")
+    if cg is not None:
+        out += _growth_targets(cg)
+    stab = report.get("stability")
+    if stab:
+        bad = [r["key"] for r in stab["rows"] if not _passes(r["cells"].get("stepper"))]
+        out.append({"target": "online stepper has no failing cell at its default step",
+                    "measured": "failing: " + (", ".join(bad) if bad else "none")
+                                + f" (of {len(stab['rows'])} scenes)", "met": not bad})
+    return out
+
+
+def _growth_targets(cg: CostGrowth) -> list[Target]:
+    """The targets the cost-growth study measures: the stepper's exponent and its memory."""
+    out: list[Target] = []
+    exp = cg["exponents"].get("stepper")
+    if exp is not None and exp["exponent"] is not None:
         out.append({"target": "stepper cost linear in N",
                     "measured": f"fitted exponent {exp['exponent']:.3g} over n = {exp['n_range'][0]}.."
                                 f"{exp['n_range'][1]} (CPU of a {cg['duration']:g} s run at dt = 1 ms)",
@@ -187,7 +217,7 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
     recorded = _memory_target_rows(cg, "stepper")
     if online or recorded:
         main_rows = online or recorded
-        big = max(main_rows, key=lambda m: m["N"])
+        big: MemoryRow = max(main_rows, key=lambda m: m["N"])
         peak = big["tracemalloc_peak_bytes"] / 2**20
         rss = (big["maxrss_kib"] - big["baseline_maxrss_kib"]) / 1024
         slope = _memory_exponent(main_rows)
@@ -204,20 +234,14 @@ def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
                      f"exponent {'n/a' if rslope is None else f'{rslope:.3g}'}")
         out.append({"target": "memory linear in N; N = 10^4 under 100 MB", "measured": text,
                     "met": big["N"] >= 10000 and peak < 100 and (slope is None or slope <= 1.15)})
-    stab = report.get("stability", {})
-    if stab:
-        bad = [r["key"] for r in stab["rows"] if not _passes(r["cells"].get("stepper", {}))]
-        out.append({"target": "online stepper has no failing cell at its default step",
-                    "measured": "failing: " + (", ".join(bad) if bad else "none")
-                                + f" (of {len(stab['rows'])} scenes)", "met": not bad})
     return out
 
 
-def _memory_target_rows(cg: dict[str, Any], solver: str) -> list[dict[str, Any]]:
-    return [m for m in cg.get("memory", []) if m["solver"] == solver and m.get("status") == "ok"]
+def _memory_target_rows(cg: CostGrowth, solver: str) -> list[MemoryRow]:
+    return [m for m in cg["memory"] if m["solver"] == solver and m.get("status") == "ok"]
 
 
-def _memory_exponent(rows: list[dict[str, Any]]) -> float | None:
+def _memory_exponent(rows: list[MemoryRow]) -> float | None:
     """Slope of log peak memory on log n over the chains with n >= 100 (None if under 2)."""
     pts = [(m["n"], m["tracemalloc_peak_bytes"]) for m in rows if m["n"] >= 100]
     if len(pts) < 2:
@@ -225,22 +249,33 @@ def _memory_exponent(rows: list[dict[str, Any]]) -> float | None:
     return float(np.polyfit(np.log([p[0] for p in pts]), np.log([p[1] for p in pts]), 1)[0])
 
 
-def _passes(cell: dict[str, Any]) -> bool:
-    h = cell.get("health", {})
-    return (cell.get("status") == "ok" and bool(h.get("finished")) and not h.get("nan")
-            and bool(h.get("bounded")))
+def _passes(cell: Cell | None) -> bool:
+    """Ok, finished, NaN-free and bounded (a cell that was not run does not pass)."""
+    if cell is None:
+        return False
+    h = cell.get("health")
+    return (cell.get("status") == "ok" and h is not None and h["finished"] and not h["nan"]
+            and h["bounded"])
 
 
-def _why(cell: dict[str, Any]) -> str:
+def _step_over_limit(stats: Stats) -> tuple[float, float] | None:
+    """(dt, 2 / omega_max) of an explicit run whose step is above its stability limit."""
+    dt, limit = stats.get("dt"), stats.get("stability_limit")
+    if isinstance(dt, int | float) and isinstance(limit, int | float) and dt and limit and dt > limit:
+        return float(dt), float(limit)
+    return None
+
+
+def _why(cell: Cell) -> str:
     """One line explaining a failing cell."""
     if cell.get("status") in ("timeout", "skipped", "error", "crashed"):
         return str(cell.get("message", cell.get("status")))
-    h = cell.get("health", {})
-    st = cell.get("stats", {})
-    if st.get("stability_limit") and st.get("dt") and st["dt"] > st["stability_limit"]:
-        return (f"explicit step {st['dt']:.3g} s above 2/omega_max = {st['stability_limit']:.3g} s"
-                + (f"; diverged at t = {h['diverged_at']:.3g} s" if isinstance(h.get("diverged_at"), float)
-                   else ""))
+    h: Mapping[str, object] = cell.get("health") or {}
+    over = _step_over_limit(cell.get("stats") or {})
+    if over is not None:
+        diverged = h.get("diverged_at")
+        return (f"explicit step {over[0]:.3g} s above 2/omega_max = {over[1]:.3g} s"
+                + (f"; diverged at t = {diverged:.3g} s" if isinstance(diverged, float) else ""))
     if h.get("nan"):
         return "NaN in the solution"
     if not h.get("bounded"):
@@ -250,7 +285,7 @@ def _why(cell: dict[str, Any]) -> str:
     return ""
 
 
-def _cause(solver: str, cell: dict[str, Any], facts: dict[str, Any]) -> str:
+def _cause(solver: str, cell: Cell, facts: Facts) -> str:
     """Why a solver fails a scene, from the scene's facts (appended to ``_why``'s one line)."""
     msg = str(cell.get("message", ""))
     status = cell.get("status")
@@ -258,7 +293,6 @@ def _cause(solver: str, cell: dict[str, Any], facts: dict[str, Any]) -> str:
         return ""
     omega = facts.get("omega_max")
     dur = facts.get("duration_s")
-    st = cell.get("stats", {})
     if solver == "event" and status == "timeout" and omega and dur:
         samples = dur * _SWEEP_PER_PERIOD * omega / (2.0 * math.pi)
         period = 2.0 * math.pi / omega
@@ -273,7 +307,7 @@ def _cause(solver: str, cell: dict[str, Any], facts: dict[str, Any]) -> str:
                     "M qacc = f, so the massless (quasi-static) limit cannot be expressed")
         if "frictionloss" in msg:
             return ""
-        if st.get("stability_limit") and st.get("dt") and st["dt"] > st["stability_limit"]:
+        if _step_over_limit(cell.get("stats") or {}) is not None:
             return (". Cause: implicitfast integrates only velocity-dependent forces implicitly; the "
                     "tendon stiffness stays explicit (semi-implicit Euler), so the explicit limit "
                     "applies and the run diverges")
@@ -303,19 +337,19 @@ def _cause(solver: str, cell: dict[str, Any], facts: dict[str, Any]) -> str:
 _SWEEP_PER_PERIOD = 16
 
 
-def _stability_cell(cell: dict[str, Any]) -> str:
+def _stability_cell(cell: Cell | None) -> str:
     if not cell:
         return "not run"
     if not _passes(cell):
         return "FAIL: " + _why(cell)
-    e = cell.get("errors") or {}
-    order = "n/a" if not e else ("=" if e.get("slip_order_equal") else "≠")
+    e = cell.get("errors")
+    order = "n/a" if not e else ("=" if e["slip_order_equal"] else "≠")
     return (f"ok, {_fmt(cell['cpu']['median_s'], 2)} s, E {_fmt(cell.get('energy_residual'), 1)}, "
             f"order {order}")
 
 
 # ------------------------------------------------------------------ plots
-def _plots(report: dict[str, Any], out: Path) -> list[str]:
+def _plots(report: Report, out: Path) -> list[str]:
     # matplotlib loads only here, and its Agg backend must be chosen before pyplot imports.
     import matplotlib  # noqa: PLC0415
 
@@ -370,19 +404,20 @@ def _plots(report: dict[str, Any], out: Path) -> list[str]:
     plt.close(fig)
     files.append("work_precision_all.png")
 
-    cg = report.get("cost_growth", {})
-    rows = _ok_rows(cg.get("rows", []))
-    if rows:
+    cg = report.get("cost_growth")
+    rows = _ok_rows(cg["rows"]) if cg is not None else []
+    if cg is not None and rows:
         fig, ax = plt.subplots(figsize=(7, 5))
         for solver in sorted({r["solver"] for r in rows}):
             pts = sorted((r["n"], _cpu(r)) for r in rows if r["solver"] == solver)
-            e = cg.get("exponents", {}).get(solver, {}).get("exponent")
+            fit = cg["exponents"].get(solver)
+            e = fit["exponent"] if fit is not None else None
             ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-",
                     label=f"{solver}" + (f" (slope {e:.2f})" if e is not None else ""))
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("cantilevers in contact n = 2N + 1")
-        ax.set_ylabel(f"CPU time of a {cg.get('duration', 0):g} s run [s]")
+        ax.set_ylabel(f"CPU time of a {cg['duration']:g} s run [s]")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
         ax.set_title("Cost growth")
@@ -400,7 +435,7 @@ def _md_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
+def _readme(report: Report, files: list[str], command: str) -> str:
     m = report["machine"]
     ref = report["reference"]
     chk = ref["check"]
@@ -419,7 +454,7 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                  f"matplotlib {v.get('matplotlib')}, mujoco {v.get('mujoco')}; Siconos: "
                  f"{report.get('peers', {}).get('siconos', {}).get('version', 'not available')}.")
     total = report.get("elapsed_command_wall_s", report["elapsed_wall_s"])
-    parts.append(f"- Run {report['date_utc'] if 'date_utc' in report else m['date_utc']}. **Total run time "
+    parts.append(f"- Run {m['date_utc']}. **Total run time "
                  f"{total:.0f} s wall ({total / 60:.1f} min)** from the start of the command to the "
                  "end of the measurements (writing these files not included; the issue's budget: "
                  "under 10 minutes on this machine).")
@@ -551,7 +586,8 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                     line.append(_fmt(cell["cpu"]["median_s"]))
                 else:
                     line.append(cell.get("message", cell.get("status", "")))
-            ex_ = cg["exponents"].get(solver, {}).get("exponent")
+            fit = cg["exponents"].get(solver)
+            ex_ = fit["exponent"] if fit is not None else None
             line.append(_fmt(ex_) if ex_ is not None else "n/a")
             table.append(line)
         parts.append(_md_table(["solver"] + [f"N={x} (n={2 * x + 1})" for x in ns] + ["exponent"], table))
@@ -590,7 +626,7 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
                      "otherwise.\n")
         cols = list(dict.fromkeys(k for r in stab["rows"] for k in r["cells"]))
         table = [[f"{r['key']} "
-                  f"(n={r['n']})", r["stresses"]] + [_stability_cell(r["cells"].get(c, {})) for c in cols]
+                  f"(n={r['n']})", r["stresses"]] + [_stability_cell(r["cells"].get(c)) for c in cols]
                  for r in stab["rows"]]
         parts.append(_md_table(["scene", "what it stresses", *cols], table))
         parts.append("\nReference per scene (a thinned reference is compared at its own samples, where "
@@ -630,13 +666,13 @@ def _readme(report: dict[str, Any], files: list[str], command: str) -> str:
         parts.append(f"- Siconos: skipped: {sc.get('message', 'not tried')}")
     parts.append("- scipy `solve_ivp` (Radau, BDF, LSODA) with events: the model's `radau`/`bdf`/`lsoda` "
                  "solvers, rows above.\n")
-    fails = [(r["label"], _why(r) + _cause(r["solver"], r, {"duration_s": 3.0}))
-             for r in report.get("work_precision", []) if not _passes(r)]
+    fails = [(w["label"], _why(w) + _cause(w["solver"], w, {"duration_s": 3.0}))
+             for w in report.get("work_precision", []) if not _passes(w)]
     if stab:
-        for r in stab["rows"]:
-            for c, cell in r["cells"].items():
-                if not _passes(cell):
-                    fails.append((f"{r['key']} / {c}", _why(cell) + _cause(c, cell, r.get("facts", {}))))
+        for row in stab["rows"]:
+            for c, measured in row["cells"].items():
+                if not _passes(measured):
+                    fails.append((f"{row['key']} / {c}", _why(measured) + _cause(c, measured, row["facts"])))
     parts.append("## Every failure, explained\n")
     parts.append("\n".join(f"- {a}: {b}" for a, b in fails) if fails else "None.")
     parts.append("")
@@ -647,7 +683,7 @@ HEADLINE_START = "<!-- benchmark headline: written by python -m fingertip_model.
 HEADLINE_END = "<!-- end of benchmark headline -->"
 
 
-def update_headline(readme: Path, report: dict[str, Any]) -> bool:
+def update_headline(readme: Path, report: Report) -> bool:
     """Replace the text between the headline markers of ``readme`` with the targets table.
 
     Lets a package README show the run's headline numbers without anyone typing them in; a
@@ -668,7 +704,7 @@ def update_headline(readme: Path, report: dict[str, Any]) -> bool:
     return True
 
 
-def write_all(report: dict[str, Any], out: Path, command: str) -> list[str]:
+def write_all(report: Report, out: Path, command: str) -> list[str]:
     """Write results.json, the plots and README.md into ``out``; return the file names."""
     out.mkdir(parents=True, exist_ok=True)
     report["targets"] = targets(report)

@@ -26,10 +26,31 @@ import numpy as np
 from fingertip_model import simulate
 from fingertip_model.benchmark import harness
 from fingertip_model.benchmark.floor import explicit_floor_ns
-from fingertip_model.benchmark.measures import Errors, compare, default_grid
+from fingertip_model.benchmark.measures import compare, default_grid
 from fingertip_model.benchmark.peer_mujoco import MujocoSettings, solve_mujoco
 from fingertip_model.benchmark.peer_siconos import solve_siconos
 from fingertip_model.benchmark.peers import prepare_peers
+from fingertip_model.benchmark.records import (
+    Cell,
+    CompileEntry,
+    CostGrowth,
+    Explicit,
+    ExplicitRow,
+    Exponent,
+    Facts,
+    Figures,
+    GrowthRow,
+    Health,
+    MemoryRow,
+    OnlineCost,
+    Options,
+    Peers,
+    Report,
+    Stability,
+    StabilityRow,
+    Stats,
+    WorkPrecisionRow,
+)
 from fingertip_model.benchmark.scenes import (
     BenchScene,
     cost_growth_scene,
@@ -43,7 +64,7 @@ from fingertip_model.scene import Scene
 from fingertip_model.solvers.naive import stability_limit
 from fingertip_model.stepper import OnlineStepper
 
-__all__ = ["Config", "health", "run_benchmark"]
+__all__ = ["Config", "default_out", "health", "run_benchmark"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +79,10 @@ class Config:
     log: Callable[[str], None] = print
     solvers: tuple[str, ...] = ("event", "stepper", "naive", "radau", "bdf", "lsoda", "quasistatic")
     install: bool = False
+
+
+# Isolated cells for a pool: key and the body that measures it.
+_Tasks = list[tuple[str, Callable[[], Figures]]]
 
 
 class _TimeoutError(Exception):
@@ -83,7 +108,7 @@ def _scene_fields(scene: Scene) -> dict[str, Any]:
     return {f.name: getattr(scene, f.name) for f in dataclasses.fields(scene)}
 
 
-def health(result: Result, scene: Scene) -> dict[str, Any]:
+def health(result: Result, scene: Scene) -> Health:
     """Finished, NaN-free and bounded, judged from the result itself."""
     finite = bool(np.all(np.isfinite(result.position)) and np.all(np.isfinite(result.friction)))
     finished = bool(result.time.size and result.time[-1] >= scene.duration * (1 - 1e-9) - 1e-12
@@ -92,22 +117,23 @@ def health(result: Result, scene: Scene) -> dict[str, Any]:
     travel = float(np.max(np.abs(result.base_position))) if result.base_position.size else 0.0
     bound = 10.0 * (travel + scene.l0)
     peak = float(np.nanmax(np.abs(result.position))) if np.any(np.isfinite(result.position)) else math.inf
+    diverged_at = result.stats.get("diverged_at")
     return {"finished": finished, "nan": not finite, "bounded": finite and peak <= bound,
             "max_abs_position": peak if math.isfinite(peak) else None, "bound": bound,
-            "diverged_at": result.stats.get("diverged_at")}
+            "diverged_at": None if diverged_at is None else float(diverged_at)}
 
 
-def _small_stats(stats: dict[str, Any]) -> dict[str, Any]:
+def _small_stats(stats: dict[str, Any]) -> Stats:
     return {k: v for k, v in stats.items() if isinstance(v, int | float | str | bool)
             and not (isinstance(v, float) and not math.isfinite(v))}
 
 
-def _measure_model_solver(scene: Scene, solver: str, options: dict[str, Any], reference: Result | None,
-                          grid: np.ndarray, *, budget_s: float, repeats: int) -> dict[str, Any]:
+def _measure_model_solver(scene: Scene, solver: str, options: Options, reference: Result | None,
+                          grid: np.ndarray, *, budget_s: float, repeats: int) -> Figures:
     """Body of one cell, run in a forked child."""
     timing, result = harness.time_cpu(lambda: simulate(scene, solver=solver, **options),
                                       repeats=repeats, budget_s=budget_s)
-    out: dict[str, Any] = {"cpu": timing.to_json(), "health": health(result, scene),
+    out: Figures = {"cpu": timing.to_json(), "health": health(result, scene),
                            "stats": _small_stats(result.stats),
                            "gross_slip_time": None if math.isnan(result.gross_slip_time)
                            else result.gross_slip_time,
@@ -117,11 +143,13 @@ def _measure_model_solver(scene: Scene, solver: str, options: dict[str, Any], re
     return out
 
 
-def _cell(label: str, fn: Callable[[], dict[str, Any]], cap_s: float) -> dict[str, Any]:
+def _cell(label: str, fn: Callable[[], Figures], cap_s: float) -> Cell:
+    """``fn`` run isolated under the cap: its figures, or why there are none."""
     outcome = harness.isolated(fn, cap_s)
-    cell: dict[str, Any] = {"label": label, "status": outcome.status, "wall_s": outcome.wall_s}
+    cell: Cell = {"label": label, "status": outcome.status, "wall_s": outcome.wall_s}
     if outcome.status == "ok":
-        cell.update(outcome.value)
+        if outcome.value is not None:
+            cell = {**cell, **outcome.value}
     else:
         cell["message"] = outcome.message.strip().splitlines()[0] if outcome.message else outcome.status
         cell["detail"] = outcome.message
@@ -191,9 +219,9 @@ def _thin_record(duration: float, dt: float, n: int) -> int:
 
 # ---------------------------------------------------------------- sections
 def _work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarray,
-                    peers: dict[str, Any]) -> list[dict[str, Any]]:
+                    peers: Peers) -> list[WorkPrecisionRow]:
     q = cfg.quick
-    plan: list[tuple[str, dict[str, Any]]] = [("event", {})]
+    plan: list[tuple[str, Options]] = [("event", {})]
     # Steps that divide the 1 ms comparison grid, so that grid points are recorded steps.
     steps = [1e-3, 1e-4] if q else [1e-3, 2e-4, 1e-4, 2e-5, 1e-5, 2e-6, 1e-6]
     # theta = 1 (the default, L-stable) and theta = 1/2 (trapezoidal, keeps the undamped
@@ -213,7 +241,7 @@ def _work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarr
     cap = CELL_CAP_S
     budget = 1.0 if q else WP_BUDGET_S
     repeats = 2 if q else 5
-    rows: list[dict[str, Any]] = []
+    rows: list[WorkPrecisionRow] = []
     given_up: dict[str, str] = {}
     for solver, options in plan:
         if solver not in cfg.solvers:
@@ -227,21 +255,19 @@ def _work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarr
         cfg.log(f"  work-precision: {label}")
         cell = _cell(label, lambda s=solver, o=options: _measure_model_solver(  # type: ignore[misc]
             scene, s, o, reference, grid, budget_s=budget, repeats=repeats), cap)
-        cell.update({"solver": solver, "series": series, "options": options})
-        rows.append(cell)
+        rows.append({**cell, "solver": solver, "series": series, "options": options})
         if cell["status"] == "timeout":
-            given_up[series] = f"not run: a looser setting already {cell['message']}"
+            given_up[series] = f"not run: a looser setting already {cell.get('message', 'timed out')}"
     rows += _peer_work_precision(cfg, scene, reference, grid, peers)
     return rows
 
 
 def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarray,
-                         peers: dict[str, Any]) -> list[dict[str, Any]]:
-    rows: list[dict[str, Any]] = []
+                         peers: Peers) -> list[WorkPrecisionRow]:
+    rows: list[WorkPrecisionRow] = []
     if not cfg.peers:
         return rows
-    for name in ("mujoco", "siconos"):
-        info = peers.get(name, {})
+    for name, info in (("mujoco", peers.get("mujoco", {})), ("siconos", peers.get("siconos", {}))):
         if not info.get("available"):
             rows.append({"solver": name, "series": name, "options": {}, "label": name, "status": "skipped",
                          "message": f"skipped: {info.get('message', 'not available')}"})
@@ -258,11 +284,11 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
                                         solimpfriction=(0.9, 0.95, 0.001, 0.5, 2.0))))
         # Timed runs one at a time (nothing else running); the untimed accuracy runs (a Python
         # loop over steps reading the stick state) two at a time afterwards.
-        timed: dict[str, dict[str, Any]] = {}
+        timed: dict[str, Cell] = {}
         for label, _solver, _dt, st in mj_plan:
             cfg.log(f"  work-precision: {label} (timing)")
 
-            def timing_body(s: MujocoSettings = st) -> dict[str, Any]:
+            def timing_body(s: MujocoSettings = st) -> Figures:
                 timing, _ = harness.time_cpu(lambda: solve_mujoco(scene, s), repeats=3,
                                              budget_s=1.0 if q else MUJOCO_BUDGET_S)
                 return {"cpu": timing.to_json()}
@@ -270,7 +296,7 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
             timed[label] = _cell(label, timing_body, MUJOCO_TIMING_CAP_S)
         cfg.log("  work-precision: mujoco accuracy runs")
 
-        def accuracy_body(s: MujocoSettings) -> dict[str, Any]:
+        def accuracy_body(s: MujocoSettings) -> Figures:
             accurate = solve_mujoco(scene, s, per_step_states=True)
             return {"health": health(accurate, scene), "errors": compare(accurate, reference, grid).to_json(),
                     "stats": _small_stats(accurate.stats), "settings": s.to_json(),
@@ -283,17 +309,17 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
              for label, _solver, _dt, st in sorted(mj_plan, key=lambda x: x[2])
              if timed[label]["status"] == "ok"], MUJOCO_ACCURACY_CAP_S, 2)
         for label, solver, dt, _st in mj_plan:
-            cell = dict(timed[label])
+            cell: Cell = {**timed[label]}
             o = accuracy.get(label)
             if cell["status"] == "ok" and o is not None:
                 if o.status == "ok":
-                    cell.update(o.value)
+                    if o.value is not None:
+                        cell = {**cell, **o.value}
                 else:
                     cell = {"label": label, "status": o.status, "wall_s": o.wall_s,
                             "message": "accuracy run: " + (o.message.strip().splitlines()[0]
                                                             if o.message else o.status)}
-            cell.update({"solver": solver, "options": {"dt": dt}})
-            rows.append(cell)
+            rows.append({**cell, "solver": solver, "series": solver, "options": {"dt": dt}})
     if peers.get("siconos", {}).get("available"):
         plan = [(1e-3, 1.0)] if q else [(1e-3, 1.0), (1e-3, 0.5), (2e-4, 1.0)]
         for dt, theta in plan:
@@ -303,12 +329,13 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
             try:
                 result, cpu = solve_siconos(short, dt=dt, theta=theta, timeout_s=60.0 if q else 150.0)
             except Exception as exc:
-                rows.append({"solver": "siconos", "options": {"dt": dt, "theta": theta}, "label": label,
-                             "status": "error", "message": f"{type(exc).__name__}: {exc}"})
+                rows.append({"solver": "siconos", "series": "siconos", "options": {"dt": dt, "theta": theta},
+                             "label": label, "status": "error", "message": f"{type(exc).__name__}: {exc}"})
                 continue
             ref = reference
-            rows.append({"solver": "siconos", "options": {"dt": dt, "theta": theta}, "label": label,
-                         "status": "ok", "cpu": {"median_s": cpu, "runs_s": [cpu], "warmup_s": 0.0},
+            rows.append({"solver": "siconos", "series": "siconos", "options": {"dt": dt, "theta": theta},
+                         "label": label, "status": "ok",
+                         "cpu": {"median_s": cpu, "runs_s": [cpu], "warmup_s": 0.0},
                          "health": health(result, short),
                          "errors": compare(result, ref, grid).to_json(),
                          "stats": _small_stats(result.stats),
@@ -317,9 +344,9 @@ def _peer_work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.
     return rows
 
 
-def _online_cost(cfg: Config) -> dict[str, Any]:
-    """CPU per call of OnlineStepper.step (the online node's path) and of the compiled run."""
-    out: dict[str, Any] = {}
+def _online_cost(cfg: Config) -> dict[str, OnlineCost]:
+    """CPU per call of OnlineStepper.step (the online node's path)."""
+    out: dict[str, OnlineCost] = {}
     cases = [("paper", paper_scene())]
     big = 50 if cfg.quick else 1000
     cases.append((f"N_{big}", cost_growth_scene(big, 1.0)))
@@ -348,7 +375,18 @@ def _online_cost(cfg: Config) -> dict[str, Any]:
     return out
 
 
-def _compile_time(cfg: Config) -> dict[str, Any]:
+def _first_call(code: str, cache_dir: str) -> tuple[float | None, str | None, str | None]:
+    """(CPU seconds, backend, error) of ``code`` in a fresh interpreter with that numba cache."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, timeout=120, check=False)
+    if proc.returncode != 0:
+        return None, None, (proc.stderr.strip().splitlines() or ["failed"])[-1]
+    value, backend = proc.stdout.split()[-2:]
+    return float(value), backend, None
+
+
+def _compile_time(cfg: Config) -> dict[str, CompileEntry]:
     """numba's compile time (empty cache) and cache-load time, each in a fresh interpreter.
 
     Two kernels: the online stepper's (``stepper``) and the event solver's sweep (``event``),
@@ -366,36 +404,34 @@ def _compile_time(cfg: Config) -> dict[str, Any]:
                             "from fingertip_model.stepper import numba_available;"
                             "print(time.process_time()-t1, 'numba' if numba_available() else 'python')"),
     }
-    out: dict[str, Any] = {}
+    out: dict[str, CompileEntry] = {}
     with tempfile.TemporaryDirectory(prefix="fingertip-numba-") as tmp:
         # The same empty cache folder twice: the first run compiles into it, the second loads.
         for kernel, code in codes.items():
-            entry: dict[str, Any] = {}
-            for key in ("compile_s", "cached_s"):
-                env = {**os.environ, "NUMBA_CACHE_DIR": tmp}
-                proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                                      env=env, timeout=120, check=False)
-                if proc.returncode == 0:
-                    value, backend = proc.stdout.split()[-2:]
-                    entry[key] = float(value)
-                    entry["backend"] = backend
-                else:
-                    entry[key] = None
-                    entry[f"{key}_error"] = (proc.stderr.strip().splitlines() or ["failed"])[-1]
+            compile_s, compiled_on, compile_error = _first_call(code, tmp)
+            cached_s, cached_on, cached_error = _first_call(code, tmp)
+            entry: CompileEntry = {"compile_s": compile_s, "cached_s": cached_s}
+            backend = cached_on or compiled_on
+            if backend is not None:
+                entry["backend"] = backend
+            if compile_error is not None:
+                entry["compile_s_error"] = compile_error
+            if cached_error is not None:
+                entry["cached_s_error"] = cached_error
             out[kernel] = entry
     return out
 
 
-def _cost_growth(cfg: Config) -> dict[str, Any]:
+def _cost_growth(cfg: Config) -> CostGrowth:
     q = cfg.quick
     ns = [6, 50] if q else [6, 50, 500, 1000, 5000, 10000]
     duration = 0.05 if q else 0.2
-    plan: list[tuple[str, dict[str, Any]]] = [
+    plan: list[tuple[str, Options]] = [
         ("stepper", {"dt": 1e-3}), ("event", {}), ("quasistatic", {}),
         ("naive", {"dt": "half_limit"}), ("radau", {"rtol": 1e-6}), ("bdf", {"rtol": 1e-6}),
         ("lsoda", {"rtol": 1e-6})]
     cap = CELL_CAP_S
-    rows: list[dict[str, Any]] = []
+    rows: list[GrowthRow] = []
     stopped: dict[str, str] = {}
     for big_n in ns:
         scene = cost_growth_scene(big_n, duration)
@@ -406,17 +442,15 @@ def _cost_growth(cfg: Config) -> dict[str, Any]:
             opts = dict(options)
             if opts.get("dt") == "half_limit":
                 opts["dt"] = 0.5 * stability_limit(chain)
-            row: dict[str, Any] = {"solver": solver, "N": big_n, "n": chain.n, "options": opts,
-                                   "duration": duration}
             if solver in stopped:
-                row.update({"status": "skipped", "message": stopped[solver]})
-                rows.append(row)
+                rows.append({"solver": solver, "N": big_n, "n": chain.n, "options": opts,
+                             "duration": duration, "status": "skipped", "message": stopped[solver]})
                 continue
             cfg.log(f"  cost growth: {solver} N={big_n}")
             cell = _cell(f"{solver} N={big_n}", lambda s=solver, o=opts, sc=scene: _measure_model_solver(  # type: ignore[misc]
                 sc, s, o, None, np.zeros(0), budget_s=2.0 if not q else 0.5, repeats=3), cap)
-            row.update(cell)
-            rows.append(row)
+            rows.append({"solver": solver, "N": big_n, "n": chain.n, "options": opts, "duration": duration,
+                         **cell})
             if cell["status"] != "ok":
                 stopped[solver] = f"not run: N={big_n} {cell.get('message', cell['status'])}"
             elif cell["cpu"]["median_s"] > cap / 6:
@@ -428,18 +462,18 @@ def _cost_growth(cfg: Config) -> dict[str, Any]:
 
 # The growth exponent is fitted where the cost per end dominates: from this chain size on when
 # at least two such points finished. Below it a run's fixed cost (building the Result, numba's
-# dispatch) is of the same order as the work on the ends, and one disturbed millisecond-long
-# run moved a fit over all points from 0.89 to 0.55.
+# dispatch) is of the same order as the work on the ends, so that one disturbed
+# millisecond-long run would swing a fit over all points.
 _GROWTH_FIT_MIN_N = 1000
 
 
-def _exponents(rows: list[dict[str, Any]]) -> dict[str, Any]:
+def _exponents(rows: list[GrowthRow]) -> dict[str, Exponent]:
     """Least-squares slope of log CPU against log n, per solver.
 
     Over the points with n >= _GROWTH_FIT_MIN_N when there are two, else over every point
     with CPU >= 1 ms.
     """
-    out: dict[str, Any] = {}
+    out: dict[str, Exponent] = {}
     for solver in sorted({r["solver"] for r in rows}):
         pts = [(r["n"], r["cpu"]["median_s"]) for r in rows
                if r["solver"] == solver and r.get("status") == "ok" and r["cpu"]["median_s"] >= 1e-3]
@@ -457,14 +491,15 @@ def _exponents(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _memory(cfg: Config, ns: list[int], duration: float, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    out: list[dict[str, Any]] = []
+def _memory(cfg: Config, ns: list[int], duration: float, rows: list[GrowthRow]) -> list[MemoryRow]:
+    out: list[MemoryRow] = []
     ran = {(r["solver"], r["N"]) for r in rows if r.get("status") == "ok"}
     # "online" is the stepper as the model node runs it (step() per tick, nothing kept);
     # "stepper" is simulate(), whose Result holds every recorded state (its record is data the
     # caller asked for: 25 bytes per end per sample, thinned with record_every).
-    for solver, options in (("online", {"dt": 1e-3}), ("stepper", {"dt": 1e-3}), ("event", {}),
-                            ("quasistatic", {})):
+    plan: list[tuple[str, Options]] = [("online", {"dt": 1e-3}), ("stepper", {"dt": 1e-3}), ("event", {}),
+                                       ("quasistatic", {})]
+    for solver, options in plan:
         for big_n in ns:
             if (("stepper" if solver == "online" else solver), big_n) not in ran:
                 continue
@@ -475,17 +510,16 @@ def _memory(cfg: Config, ns: list[int], duration: float, rows: list[dict[str, An
     return out
 
 
-def _explicit_comparison(cfg: Config) -> dict[str, Any]:
+def _explicit_comparison(cfg: Config) -> Explicit:
     """Stepper vs a compiled explicit step, per cantilever per step, in the compiled loops.
 
     The stepper runs ``OnlineStepper.advance`` (one compiled call for all steps, nothing
     recorded but the last step) on a stepper built before the timer starts; the floor is
-    ``benchmark/floor.py``, timed the same way (its loop only). The naive scheme is
-    timed through ``simulate`` on the paper chain only: at large n its set-up computes a dense
-    eigenvalue problem (O(n^3)) that would swamp the per-step figure.
+    ``benchmark/floor.py``, timed the same way (its loop only). The naive scheme is timed
+    through ``simulate`` on the paper chain, as a user runs it (set-up and Result included).
     """
     sizes = [6, 50] if cfg.quick else [6, 500, 5000]
-    out: dict[str, Any] = {"rows": []}
+    rows: list[ExplicitRow] = []
     for big_n in sizes:
         scene = cost_growth_scene(big_n, 1.0)
         chain = Chain.from_scene(scene)
@@ -507,23 +541,22 @@ def _explicit_comparison(cfg: Config) -> dict[str, Any]:
 
         timing, _ = harness.time_cpu(run_stepper, repeats=repeats, budget_s=3.0)
         floor = explicit_floor_ns(n, steps)
-        row: dict[str, Any] = {"N": big_n, "n": n, "steps": steps,
-                               "stepper_ns": timing.median / (n * steps) * 1e9,
-                               "floor_ns": None if floor is None else floor["ns_per_cantilever_step"]}
+        stepper_ns = timing.median / (n * steps) * 1e9
+        row: ExplicitRow = {"N": big_n, "n": n, "steps": steps, "stepper_ns": stepper_ns,
+                            "floor_ns": None if floor is None else floor["ns_per_cantilever_step"]}
         if floor is not None:
-            row["ratio"] = row["stepper_ns"] / row["floor_ns"]
-        out["rows"].append(row)
+            row["ratio"] = stepper_ns / floor["ns_per_cantilever_step"]
+        rows.append(row)
     paper = paper_scene().replace(duration=0.2)
     dt = 1e-5
     timing, _ = harness.time_cpu(lambda: simulate(paper, solver="naive", dt=dt, record_every=20000),
                                  repeats=5, budget_s=3.0)
     steps = round(paper.duration / dt)
-    out["naive_paper_ns"] = timing.median / (Chain.from_scene(paper).n * steps) * 1e9
-    out["largest"] = out["rows"][-1]
-    return out
+    return {"rows": rows, "naive_paper_ns": timing.median / (Chain.from_scene(paper).n * steps) * 1e9,
+            "largest": rows[-1]}
 
 
-def _stability(cfg: Config, peers: dict[str, Any], growth: dict[str, Any] | None = None) -> dict[str, Any]:
+def _stability(cfg: Config, peers: Peers, growth: CostGrowth | None = None) -> Stability:
     q = cfg.quick
     scenes = stability_scenes(include_large=not q)
     if q:
@@ -532,7 +565,7 @@ def _stability(cfg: Config, peers: dict[str, Any], growth: dict[str, Any] | None
                   for b in scenes if b.key in keep]
     # scipy at rtol = 1e-4, the loosest work-precision point: their default (1e-8) needs 20 to
     # 60 s CPU on the paper scene alone, beyond the per-cell cap of this matrix.
-    solvers: list[tuple[str, str, dict[str, Any]]] = [
+    solvers: list[tuple[str, str, Options]] = [
         ("event", "event", {}), ("stepper", "stepper (default dt=1e-3)", {}),
         ("naive", "naive (default dt=1e-5)", {}), ("radau", "radau rtol=1e-4", {"rtol": 1e-4}),
         ("bdf", "bdf rtol=1e-4", {"rtol": 1e-4}), ("lsoda", "lsoda rtol=1e-4", {"rtol": 1e-4}),
@@ -541,7 +574,7 @@ def _stability(cfg: Config, peers: dict[str, Any], growth: dict[str, Any] | None
     cap = 8.0 if q else CELL_CAP_S
     ref_cap = cap
     workers = 2
-    rows: list[dict[str, Any]] = []
+    rows: list[StabilityRow] = []
     for bench in scenes:
         cfg.log(f"  stability: {bench.key}")
         scene = bench.scene
@@ -574,8 +607,8 @@ def _stability(cfg: Config, peers: dict[str, Any], growth: dict[str, Any] | None
                 # would be 320 MB a field). The tested run, thinned too, is interpolated there
                 # as usual, its stick state held from its last sample.
                 grid = np.array(fb.time, dtype=np.float64)
-        cells: dict[str, Any] = {}
-        tasks: list[tuple[str, Callable[[], dict[str, Any]]]] = []
+        cells: dict[str, Cell] = {}
+        tasks: _Tasks = []
         for solver, label, solver_options in solvers:
             skip = _growth_skip(growth, solver, n) if solver != "stepper" else None
             options = dict(solver_options)
@@ -602,20 +635,22 @@ def _stability(cfg: Config, peers: dict[str, Any], growth: dict[str, Any] | None
         labels = {solver: label for solver, label, _options in solvers} | peer_labels
         for key, _fn in tasks:
             o = outcomes[key]
-            cell: dict[str, Any] = {"label": labels[key], "status": o.status, "wall_s": o.wall_s}
+            cell: Cell = {"label": labels[key], "status": o.status, "wall_s": o.wall_s}
             if o.status == "ok":
-                cell.update(o.value)
+                if o.value is not None:
+                    cell = {**cell, **o.value}
             else:
-                cell["message"] = o.message.strip().splitlines()[0] if o.message else o.status
-                if cell["message"].startswith("TimeoutError: "):
+                message = o.message.strip().splitlines()[0] if o.message else o.status
+                if message.startswith("TimeoutError: "):
                     cell["status"] = "timeout"
-                    cell["message"] = cell["message"].removeprefix("TimeoutError: ")
+                    message = message.removeprefix("TimeoutError: ")
+                cell["message"] = message
             cells[key] = cell
         order = [solver for solver, _label, _options in solvers] + ["mujoco", "siconos"]
         cells = {k: cells[k] for k in order if k in cells}
         limit = stability_limit(Chain.from_scene(scene))
-        facts: dict[str, Any] = {"duration_s": scene.duration, "stability_limit_s": limit,
-                                 "omega_max": 2.0 / limit if limit > 0.0 else math.inf}
+        facts: Facts = {"duration_s": scene.duration, "stability_limit_s": limit,
+                        "omega_max": 2.0 / limit if limit > 0.0 else math.inf}
         if reference is not None and reference.solver == "event":
             facts["reference_events"] = int(reference.stats.get("events_break", 0)
                                             + reference.stats.get("events_stick", 0))
@@ -625,13 +660,13 @@ def _stability(cfg: Config, peers: dict[str, Any], growth: dict[str, Any] | None
     return {"rows": rows, "cap_s": cap, "workers": workers}
 
 
-def _growth_skip(growth: dict[str, Any] | None, solver: str, n: int) -> str | None:
+def _growth_skip(growth: CostGrowth | None, solver: str, n: int) -> str | None:
     """Why a solver is not run on an n-cantilever scene: it already failed a smaller chain in
     the cost-growth study of this run (a 0.2 s drag, shorter than any stability scene)."""
     if not growth:
         return None
-    failed = sorted((r["n"], r) for r in growth.get("rows", [])
-                    if r["solver"] == solver and r.get("status") != "ok")
+    failed = sorted(((r["n"], r) for r in growth["rows"]
+                     if r["solver"] == solver and r.get("status") != "ok"), key=lambda p: p[0])
     for n_g, r in failed:
         if n_g <= n:
             why = str(r.get("message", r.get("status")))
@@ -641,25 +676,22 @@ def _growth_skip(growth: dict[str, Any] | None, solver: str, n: int) -> str | No
     return None
 
 
-_Tasks = list[tuple[str, Callable[[], dict[str, Any]]]]
-
-
 def _stability_peers(bench: BenchScene, reference: Result | None, grid: np.ndarray,
-                     peers: dict[str, Any], *, cap: float) -> tuple[_Tasks, dict[str, Any], dict[str, str]]:
+                     peers: Peers, *, cap: float) -> tuple[_Tasks, dict[str, Cell], dict[str, str]]:
     """The peers' cells of one row: tasks for the pool, cells decided without running, labels."""
-    tasks: list[tuple[str, Callable[[], dict[str, Any]]]] = []
-    out: dict[str, Any] = {}
+    tasks: _Tasks = []
+    out: dict[str, Cell] = {}
     labels: dict[str, str] = {}
     scene = bench.scene
     if peers.get("mujoco", {}).get("available"):
         st = MujocoSettings(timestep=1e-4)
 
-        def body() -> dict[str, Any]:
+        def body() -> Figures:
             timing, result = harness.time_cpu(lambda: solve_mujoco(scene, st), repeats=1, budget_s=0.5,
                                               warmup=False)
-            cell: dict[str, Any] = {"cpu": timing.to_json(), "health": health(result, scene),
-                                    "stats": _small_stats(result.stats),
-                                    "energy_residual": result.energy.relative_residual}
+            cell: Figures = {"cpu": timing.to_json(), "health": health(result, scene),
+                             "stats": _small_stats(result.stats),
+                             "energy_residual": result.energy.relative_residual}
             if reference is not None:
                 cell["errors"] = compare(result, reference, grid).to_json()
             return cell
@@ -672,16 +704,16 @@ def _stability_peers(bench: BenchScene, reference: Result | None, grid: np.ndarr
             out["siconos"] = {"status": "skipped", "message": "not run: n > 200 (Python loop over "
                               "steps and a dense relay problem; over the cell cap)"}
         else:
-            def siconos_body() -> dict[str, Any]:
+            def siconos_body() -> Figures:
                 # Its own subprocess has the cap too, so that no worker outlives a killed cell.
                 try:
                     result, cpu = solve_siconos(scene, dt=1e-3 * min(1.0, scene.duration / 3.0),
                                                 theta=1.0, timeout_s=cap - 0.5)
                 except subprocess.TimeoutExpired:
                     raise TimeoutError(f"timed out after {cap:g} s") from None
-                cell: dict[str, Any] = {"cpu": {"median_s": cpu, "runs_s": [cpu]},
-                                        "health": health(result, scene),
-                                        "energy_residual": result.energy.relative_residual}
+                cell: Figures = {"cpu": {"median_s": cpu, "runs_s": [cpu]},
+                                 "health": health(result, scene),
+                                 "energy_residual": result.energy.relative_residual}
                 if reference is not None:
                     cell["errors"] = compare(result, reference, grid).to_json()
                 return cell
@@ -690,17 +722,17 @@ def _stability_peers(bench: BenchScene, reference: Result | None, grid: np.ndarr
     return tasks, out, labels
 
 
-def run_benchmark(cfg: Config) -> dict[str, Any]:
+def run_benchmark(cfg: Config) -> Report:
     """Run every section and return the JSON-ready report."""
     t_start = time.perf_counter()
     cpu_start = time.process_time()
-    report: dict[str, Any] = {"machine": harness.machine(), "quick": cfg.quick,
+    report: Report = {"machine": harness.machine(), "quick": cfg.quick,
                               "budget": {"cell_cap_s": CELL_CAP_S, "wp_budget_s": WP_BUDGET_S,
                                          "mujoco_budget_s": MUJOCO_BUDGET_S,
                                          "mujoco_timing_cap_s": MUJOCO_TIMING_CAP_S,
                                          "mujoco_accuracy_cap_s": MUJOCO_ACCURACY_CAP_S}}
     cfg.log("peers ...")
-    peers = prepare_peers(install=cfg.install, log=cfg.log) if cfg.peers else {}
+    peers: Peers = prepare_peers(install=cfg.install, log=cfg.log) if cfg.peers else {}
     report["peers"] = peers
     scene = paper_scene()
     if cfg.quick:
@@ -738,23 +770,6 @@ def run_benchmark(cfg: Config) -> dict[str, Any]:
     report["elapsed_wall_s"] = time.perf_counter() - t_start
     report["elapsed_cpu_parent_s"] = time.process_time() - cpu_start
     return report
-
-
-def errors_of(cell: dict[str, Any]) -> Errors | None:
-    """The Errors of a cell, if it has them (for the writers)."""
-    e = cell.get("errors")
-    if not e:
-        return None
-
-    def f(x: Any) -> float:
-        return math.inf if x == "inf" else (math.nan if x is None else float(x))
-
-    return Errors(first_slip=f(e["first_slip"]), first_slip_mismatch=int(e["first_slip_mismatch"]),
-                  gross_slip=f(e["gross_slip"]), friction_rms=f(e["friction_rms"]),
-                  trajectory=f(e["trajectory"]), energy_residual=f(e["energy_residual"]),
-                  missing_events=int(e["missing_events"]), extra_events=int(e["extra_events"]),
-                  wrong_state=f(e["wrong_state"]), creep=f(e["creep"]),
-                  slip_order_equal=bool(e["slip_order_equal"]))
 
 
 def default_out() -> Path:

@@ -24,12 +24,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import expm
 
+from fingertip_model.benchmark.records import CheckFigures
 from fingertip_model.chain import Chain
 from fingertip_model.scene import Scene
 from fingertip_model.solvers.event import EventSolver
@@ -54,8 +55,8 @@ class ReferenceCheck:
     max_event_time_error: float        # that residual over its rate: an event-time error [s]
     cpu_s: float
 
-    def to_json(self) -> dict[str, Any]:
-        return asdict(self)
+    def to_json(self) -> CheckFigures:
+        return cast(CheckFigures, asdict(self))
 
 
 def _time_error(residual: float, series: FloatArray, dtau: float) -> float:
