@@ -19,7 +19,7 @@ from fingertip_model.benchmark.measures import (
     default_grid,
     stick_slip_events,
 )
-from fingertip_model.benchmark.report import HEADLINE_END, HEADLINE_START, update_headline, write_all
+from fingertip_model.benchmark.report import HEADLINE_END, HEADLINE_START, targets, update_headline, write_all
 from fingertip_model.benchmark.run import Config, health, run_benchmark
 from fingertip_model.benchmark.scenes import paper_scene, stability_scenes
 from fingertip_model.chain import Chain
@@ -218,6 +218,7 @@ def test_stability_scenes_are_valid_and_cover_the_issue() -> None:
     assert Chain.from_scene(tiny.scene).n == 1
 
 
+@pytest.mark.slow
 def test_reduced_benchmark_writes_a_well_formed_report(tmp_path: Path) -> None:
     cfg = Config(quick=True, peers=False, stability=True, growth=True, log=lambda _m: None)
     report = run_benchmark(cfg)
@@ -234,9 +235,59 @@ def test_reduced_benchmark_writes_a_well_formed_report(tmp_path: Path) -> None:
                                           "missing_events", "extra_events", "wrong_state", "creep"}
     solvers = {r["solver"] for r in data["work_precision"]}
     assert {"event", "stepper"} <= solvers
-    assert all(t["met"] in (True, False) for t in data["targets"])
+    targets = {t["target"]: t for t in data["targets"]}
+    # Without peers there is no MuJoCo figure: that target cannot be met, and says why.
+    mujoco = targets["online stepper >= 10x faster than MuJoCo at trajectory error 1e-6"]
+    assert mujoco["met"] is False and "MuJoCo: no finished run" in mujoco["measured"]
+    # The quick run's large chain is N = 50: the N = 1000 and N = 10^4 targets are not met by it,
+    # whatever its figures.
+    big = targets["stepper: N = 1000, 1 ms simulated in < 200 us CPU"]
+    assert big["met"] is False and "(N_50, n = 101)" in big["measured"]
+    memory = targets["memory linear in N; N = 10^4 under 100 MB"]
+    assert memory["met"] is False and "N = 50 (n = 101)" in memory["measured"]
+    # The stepper passes both quick stability scenes at its default step.
+    stability = targets["online stepper has no failing cell at its default step"]
+    assert stability["met"] is True and stability["measured"] == "failing: none (of 2 scenes)"
     readme = (tmp_path / "README.md").read_text(encoding="utf-8")
     assert "## Stability matrix" in readme and "## Targets of the issue" in readme
+    assert "| online stepper has no failing cell at its default step | failing: none (of 2 scenes) | met |" \
+        in readme
+
+
+def _ok_cell(solver: str, cpu: float, first_slip: float, **extra: object) -> dict[str, object]:
+    errors = {"first_slip": first_slip, "first_slip_mismatch": 0, "gross_slip": first_slip,
+              "friction_rms": 0.0, "trajectory": 0.0, "energy_residual": 0.0, "missing_events": 0,
+              "extra_events": 0, "wrong_state": 0.0, "creep": 0.0, "slip_order_equal": True}
+    return {"solver": solver, "label": f"{solver} cell", "status": "ok", "cpu": {"median_s": cpu},
+            "errors": errors, "health": {"finished": True, "nan": False, "bounded": True}, **extra}
+
+
+def test_targets_are_met_or_not_by_the_figures_given() -> None:
+    def report(radau_cpu: float, stepper_health: dict[str, bool]) -> dict[str, object]:
+        stepper = _ok_cell("stepper", 0.003, 1e-3)
+        stepper["health"] = stepper_health
+        return {"machine": {}, "quick": True,
+                "reference": {"check": {"max_event_time_error": 1e-13}},
+                "work_precision": [_ok_cell("event", 0.01, 0.0), _ok_cell("radau", radau_cpu, 1e-4),
+                                   _ok_cell("bdf", 0.5, 1e-3)],
+                "stability": {"rows": [
+                    {"key": "paper", "cells": {"stepper": stepper}},
+                    {"key": "mu_0", "cells": {"stepper": _ok_cell("stepper", 0.003, 0.0)}}]}}
+
+    ok = {t["target"]: t for t in targets(report(2.0, {"finished": True, "nan": False, "bounded": True}))}
+    event = ok["event-driven >= 100x faster than scipy solve_ivp at equal first-slip error, and reaches "
+               "errors scipy cannot"]
+    # Judged at scipy's most accurate run (radau, 200x), not at its fastest (bdf, 50x).
+    assert event["met"] is True
+    assert "radau cell, first-slip error 0.0001 s in 2 s: 200x there" in event["measured"]
+    stability = ok["online stepper has no failing cell at its default step"]
+    assert stability["met"] is True and stability["measured"] == "failing: none (of 2 scenes)"
+
+    bad = {t["target"]: t for t in targets(report(0.5, {"finished": True, "nan": True, "bounded": True}))}
+    assert bad["event-driven >= 100x faster than scipy solve_ivp at equal first-slip error, and reaches "
+               "errors scipy cannot"]["met"] is False
+    stability = bad["online stepper has no failing cell at its default step"]
+    assert stability["met"] is False and stability["measured"] == "failing: paper (of 2 scenes)"
 
 
 def test_headline_goes_between_the_markers_only(tmp_path: Path) -> None:

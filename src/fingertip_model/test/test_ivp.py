@@ -46,6 +46,7 @@ def test_static_above_kinetic() -> None:
     assert r.stats["events"] >= 2  # it re-sticks and breaks loose again
 
 
+@pytest.mark.slow
 def test_methods_agree_and_symmetry_holds_on_a_small_scene() -> None:
     # d_n = 0.5 mm: N = 3; damped so the run has few switches.
     scene = load_scene("paper").replace(depth=0.5e-3, mu=0.05, damping_ratio=0.1, duration=1.0)

@@ -304,6 +304,7 @@ def _enumerated_lcp(a: np.ndarray, b: np.ndarray, rho: np.ndarray) -> tuple[np.n
     return best[1], best[2]
 
 
+@pytest.mark.slow
 def test_segment_pivoting_agrees_with_an_enumerated_dense_lcp() -> None:
     # Four ends: the second held by large friction (it splits the chain into segments), the
     # last frictionless, mu_s > mu_k, a base shaken back and forth so that ends stick, slip
