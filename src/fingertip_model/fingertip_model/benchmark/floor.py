@@ -3,9 +3,10 @@
 Semi-implicit Euler with friction ``-mu F_n sign(v)``: the least work any step of this chain
 can do. One pass over the ends: each end's new velocity from the old displacements (its own
 and its neighbours', carried in registers, so the update in place reads no new one), then its
-new displacement, with dt / m formed once outside the loop. Measured here, the one pass is
-15 to 35 % cheaper than a force loop followed by a position loop, and a division per end
-costs up to 10 % more. The stepper's cost per cantilever per step is compared with it.
+new displacement, with dt / m formed once outside the loop. One pass, because a force loop
+followed by a position loop reads every displacement twice; dt / m beforehand, because a
+division is the dearest operation of the step. A floor that did more than it must would
+flatter the stepper, whose cost per cantilever per step is compared with it.
 Compiled with numba (``cache=True``) when numba imports; without numba the floor is not
 measured (a Python loop is not a floor).
 """

@@ -694,7 +694,7 @@ def update_headline(readme: Path, report: Report) -> bool:
     if a < 0 or b < a:
         return False
     m = report.get("machine", {})
-    table = _md_table(["target of issue #4", "measured", "met"],
+    table = _md_table(["target", "measured", "met"],
                       [[t["target"], t["measured"], "met" if t["met"] else "**not met**"]
                        for t in report.get("targets", [])])
     body = (f"{HEADLINE_START}\n\nRun {m.get('date_utc', '')}, {m.get('cpu_model', '')}, "

@@ -180,8 +180,8 @@ def _fallback_reference(scene: Scene, cap_s: float, dt: float, record_every: int
     return None, f"stepper dt={dt:g}: {msg}"
 
 
-# The run's budget (issue: regenerate in under 10 minutes on this 2-core machine). Every
-# measured cell is killed after CELL_CAP_S wall seconds and then reads "timed out after 10 s".
+# The run's budget: the whole report must regenerate in under 10 minutes on a 2-core machine.
+# Every measured cell is killed after CELL_CAP_S wall seconds and then reads "timed out after 10 s".
 CELL_CAP_S = 10.0
 # CPU seconds of repeats per work-precision point: a run slower than this is timed once.
 WP_BUDGET_S = 1.5
@@ -231,9 +231,9 @@ def _work_precision(cfg: Config, scene: Scene, reference: Result, grid: np.ndarr
                  for dt in steps]
     naive = [1e-4] if q else [2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6]
     plan += [("naive", {"dt": dt, "record_every": _record_every(scene.duration, dt)}) for dt in naive]
-    # rtol = 1e-8 needs 30 to 70 s CPU per run here (measured while writing this): over the
-    # 10-minute budget of the whole benchmark, so the sweep stops at 1e-7 (and the per-cell cap
-    # below stops whatever cannot finish in it).
+    # rtol = 1e-8 needs 30 to 70 s CPU per run on the paper scene, beyond the 10-minute budget
+    # of the whole benchmark, so the sweep stops at 1e-7 (and the per-cell cap below stops
+    # whatever cannot finish in it).
     tols = [1e-4] if q else [1e-3, 1e-4, 1e-5, 1e-6, 1e-7]
     for method in ("radau", "bdf", "lsoda"):
         plan += [(method, {"rtol": rt}) for rt in tols]
@@ -594,7 +594,7 @@ def _stability(cfg: Config, peers: Peers, growth: CostGrowth | None = None) -> S
             # stays small.
             ref_dt = 1e-5 if n < 500 else 1e-4
             # A large chain's reference is 10x the steps of the cell it judges at n up to 20001
-            # (9 s at N = 10000 on this machine): it gets twice the cap, so that whether it
+            # (about 9 s at N = 10000 on a 2-core machine): it gets twice the cap, so that whether it
             # exists does not hang on the machine's noise.
             fb, fallback = _fallback_reference(scene, ref_cap if n < 500 else 2.0 * ref_cap,
                                                ref_dt, _thin_record(scene.duration, ref_dt, n))

@@ -3,7 +3,7 @@
 Why this scheme
 ---------------
 The chain is stiff (link springs 1e2..1e8 times the bending springs; in the paper scene
-k_s = 638 N/m against k_b ~ 2e-3 N/m and m ~ 3e-5 kg, so the fastest mode is far above the
+k_s = 638 N/m against k_b ~ 2-4 N/m and m ~ 3e-5 kg, so the fastest mode is far above the
 1 kHz rate of the online node) and its friction is set-valued. An explicit scheme must
 resolve the fastest mode (dt < 2 / omega_max) and turns Coulomb's law into
 ``mu F_n sign(v)``, which chatters. Moreau-Jean time stepping avoids both:
@@ -33,12 +33,11 @@ partition (with each row's limit rho and signed limit rho s, and the largest lim
 step's tolerance needs) are kept between steps; the common step, which keeps its partition, is
 then three O(n) loops without a division (b fused with the forward sweep, the back sweep fused
 with the check of the friction law, the state and energy update). The two sweeps are bound by
-the latency of their recurrences, which hides b's force evaluation, so b stays in the forward
-loop: formed in the update loop instead (itself bound by its issue rate, not by a latency), it
-cost more there than it saved. Without damping in the chain the loops skip the damping terms,
-which would add exact zeros. A sticking end splits the chain into
-independent segments, so a pivot refactors and re-solves only the segments it touches: the
-result is bitwise that of a full re-solve, at O(segment) cost.
+the latency of their recurrences, which hides b's force evaluation, so b belongs in the
+forward loop; the update loop is bound by its issue rate instead and has no such slack.
+Without damping in the chain the loops skip the damping terms, which would add exact zeros.
+A sticking end splits the chain into independent segments, so a pivot refactors and re-solves
+only the segments it touches: the result is bitwise that of a full re-solve, at O(segment) cost.
 
 With ``mu_s > mu_k`` an end that was sticking gets the limit ``mu_s F_n`` for the step in
 which it breaks loose, an end that was slipping gets ``mu_k F_n``; if a slipping end stops or

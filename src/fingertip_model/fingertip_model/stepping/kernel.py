@@ -42,10 +42,9 @@ _MAX_PIVOTS_FACTOR: Final = 4
 # Fields of the packed arrays the kernel works on (few arguments keep numba's dispatch cheap).
 # x, par and work are end-major, ``x[i, X_U]``: a loop then needs one base pointer per array
 # rather than one per field (with a pointer per field, the loops that read ten or more fields
-# spilled them out of the registers and reloaded them every row), and an end's
-# fields share a cache line. The kernel indexes them as 2-D arrays rather than through views:
-# in numba every view takes and drops a reference, a fixed cost per step that dominated small
-# chains.
+# spill them out of the registers and reload them every row), and an end's fields share a
+# cache line. The kernel indexes them as 2-D arrays rather than through views: in numba every
+# view takes and drops a reference, a fixed cost per step that would dominate small chains.
 # x: the state the caller sees.
 X_U, X_V, X_F, X_FIRST = 0, 1, 2, 3
 # par: the chain, plus what is constant for a fixed dt and theta, computed once at
@@ -214,7 +213,7 @@ def _back_and_check(state: IntArray, par: FloatArray, work: FloatArray, tol: flo
     (through slipping rows) whose latency bounds the loop, so the check of row k runs in the
     iteration that solves row k - 1, the last it needs, where it costs little more than the
     recurrence's wait. A function of its own: written out in the step loop with everything
-    else, the loops compiled to slower code, which outweighs the ~20 ns a call costs per step.
+    else, the loops compile to slower code, which outweighs the ~20 ns a call costs per step.
 
     The impulse of a slipping row is its limit times its direction, rho s, exactly: that is the
     right-hand side its solve used. Only a sticking row needs b - A w (its w is zero, so only
@@ -303,8 +302,8 @@ def run_kernel(  # noqa: PLR0917 - a numba kernel takes its packed arrays positi
     update (all rows only where one that held it was lowered). Pivots re-solve only the
     segments they touch (``_resolve_pending``).
     The rest of the step is written out inside the loop rather than called: a numba call
-    takes and drops a reference to every array argument, a fixed cost per step that
-    dominated small chains.
+    takes and drops a reference to every array argument, a fixed cost per step that would
+    dominate small chains.
     """
     n = x.shape[0]
     n_rec = position.shape[0]

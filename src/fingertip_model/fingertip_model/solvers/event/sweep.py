@@ -15,9 +15,9 @@ Candidates of the first interval that has any are polished by safeguarded Newton
 ``time_tol`` and the earliest root is the event.
 
 The same loops run compiled by numba (``cache=True``) when it imports, and as plain Python
-otherwise (correct, about a thousand times slower). Compiled, the paper scene's sweep costs
-a few milliseconds: what it replaced was numpy glue, a few dozen calls per batch, not
-arithmetic (5e6 complex multiply-adds in all).
+otherwise (correct, about a thousand times slower). They are compiled because the work is
+control flow over small arrays, not arithmetic (the paper scene needs 5e6 complex
+multiply-adds in all): as numpy calls it would be a few dozen calls per batch.
 
 ``exp(lam tau)`` on the sampling grid is ``exp(lam start) * hi[k // 32] * lo[k % 32]``: two
 tables of 33 exact exponentials per free set replace one per sample, at two roundings of
