@@ -243,7 +243,9 @@ def test_bad_arguments_are_refused() -> None:
         OnlineStepper(chain, 1e-3, theta=0.3)
     with pytest.raises(ValueError, match="backend"):
         OnlineStepper(chain, 1e-3, backend="fortran")  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="unknown"):
+    want = (r"^stepper solver: unknown option 'dtt' = 0\.001; allowed: dt, theta, duration, record_every, "
+            r"backend$")
+    with pytest.raises(ValueError, match=want):
         simulate(load_scene("paper"), solver="stepper", dtt=1e-3)
 
 
@@ -302,6 +304,7 @@ def _enumerated_lcp(a: np.ndarray, b: np.ndarray, rho: np.ndarray) -> tuple[np.n
     return best[1], best[2]
 
 
+@pytest.mark.slow
 def test_segment_pivoting_agrees_with_an_enumerated_dense_lcp() -> None:
     # Four ends: the second held by large friction (it splits the chain into segments), the
     # last frictionless, mu_s > mu_k, a base shaken back and forth so that ends stick, slip

@@ -3,9 +3,10 @@
 Semi-implicit Euler with friction ``-mu F_n sign(v)``: the least work any step of this chain
 can do. One pass over the ends: each end's new velocity from the old displacements (its own
 and its neighbours', carried in registers, so the update in place reads no new one), then its
-new displacement, with dt / m formed once outside the loop. Measured here, the one pass is
-15 to 35 % cheaper than a force loop followed by a position loop, and a division per end
-costs up to 10 % more. The stepper's cost per cantilever per step is compared with it.
+new displacement, with dt / m formed once outside the loop. One pass, because a force loop
+followed by a position loop reads every displacement twice; dt / m beforehand, because a
+division is the dearest operation of the step. A floor that did more than it must would
+flatter the stepper, whose cost per cantilever per step is compared with it.
 Compiled with numba (``cache=True``) when numba imports; without numba the floor is not
 measured (a Python loop is not a floor).
 """
@@ -13,18 +14,14 @@ measured (a Python loop is not a floor).
 from __future__ import annotations
 
 import time
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["explicit_floor_ns"]
+from fingertip_model._jit import NUMBA_AVAILABLE, compiled
+from fingertip_model.benchmark.records import FloorTiming
 
-_numba: Any
-try:  # numba is optional; without it there is no compiled floor to measure
-    import numba as _numba
-except ImportError:  # pragma: no cover - numba is in the lock file
-    _numba = None
+__all__ = ["explicit_floor_ns"]
 
 FloatArray = NDArray[np.float64]
 
@@ -61,18 +58,12 @@ def _explicit_steps(  # noqa: PLR0917 - a numba kernel takes its arrays position
     return s
 
 
-# The compiled kernel, built on first use (a one-slot cache, hence the dict).
-_compiled: dict[str, Any] = {}
-
-
-def explicit_floor_ns(n: int, steps: int, *, repeats: int = 5) -> dict[str, Any] | None:
+def explicit_floor_ns(n: int, steps: int, *, repeats: int = 5) -> FloorTiming | None:
     """Median CPU nanoseconds per cantilever per explicit step at ``n`` ends (None w/o numba)."""
-    if _numba is None:
+    if not NUMBA_AVAILABLE:
         return None
     t0 = time.process_time()
-    if "kernel" not in _compiled:
-        _compiled["kernel"] = _numba.njit(cache=True, nogil=True)(_explicit_steps)
-    kernel = _compiled["kernel"]
+    kernel = compiled(_explicit_steps)
     dt = 1e-7
     u = np.zeros(n)
     v = np.zeros(n)

@@ -9,16 +9,16 @@ samples for small steps). First-slip and gross-slip times are the stepper's own 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
+from fingertip_model._jit import Backend
 from fingertip_model.chain import Chain
 from fingertip_model.energy import EnergyBalance, stored_energy
 from fingertip_model.result import Result
 from fingertip_model.scene import Scene
 from fingertip_model.solvers import register
-from fingertip_model.stepper import Backend, OnlineStepper
+from fingertip_model.stepper import OnlineStepper
 
 __all__ = ["solve_stepper"]
 
@@ -42,17 +42,13 @@ def solve_stepper(
     duration: float | None = None,
     record_every: int | None = None,
     backend: Backend | None = None,
-    **unknown: Any,
 ) -> Result:
-    """Moreau-Jean fixed-step solution of a scene (see fingertip_model.stepper).
+    """Moreau-Jean fixed-step solution of a scene (see fingertip_model.stepping).
 
     Options: ``dt`` [s], ``theta`` in [0.5, 1] (1: backward Euler on velocities, L-stable;
     0.5: energy-conserving, undamped high modes), ``duration`` [s] (default the scene's),
     ``record_every`` (steps between samples), ``backend`` ("numba" or "python").
     """
-    if unknown:
-        raise ValueError(f"stepper option {sorted(unknown)[0]!r}: unknown; allowed: "
-                         "dt, theta, duration, record_every, backend")
     t_end = scene.duration if duration is None else float(duration)
     if not (math.isfinite(t_end) and t_end > 0.0):
         raise ValueError(f"duration = {t_end!r} s: must be finite and > 0")
