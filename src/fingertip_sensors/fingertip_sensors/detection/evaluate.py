@@ -159,8 +159,14 @@ def _truth_from_bag(
     if truth_file.is_file():
         data = yaml.safe_load(truth_file.read_text(encoding="utf-8"))
         return [
-            Stroke(float(s["start"]), float(s["end"]), int(s["direction"]), float(s["first_loaded_slip"]),
-                   float(s["centre_zone_slip"]), float(s["gross_slip"]))
+            Stroke(
+                float(s["start"]),
+                float(s["end"]),
+                int(s["direction"]),
+                float(s["first_loaded_slip"]),
+                float(s["centre_zone_slip"]),
+                float(s["gross_slip"]),
+            )
             for s in data["strokes"]
         ], drag
     events = [s for s in samples if s.role == "truth"]
@@ -171,9 +177,7 @@ def _truth_from_bag(
     zone = set(zone_indices(fingertip.radius, depth, fingertip.l0, n_max))
     ends = [(e.stamp, int(e.values[1])) for e in events if int(e.values[0]) == 0]
     gross = [e.stamp for e in events if int(e.values[0]) == 2]
-    moving = [
-        s.stamp for a, s in itertools.pairwise(stage) if abs(s.values[0] - a.values[0]) > 1e-9
-    ]
+    moving = [s.stamp for a, s in itertools.pairwise(stage) if abs(s.values[0] - a.values[0]) > 1e-9]
     start = moving[0] - 0.01 if moving else stage[0].stamp
     cz = min((t for t, k in ends if k in zone), default=math.nan)
     fl = min((t for t, _ in ends), default=math.nan)

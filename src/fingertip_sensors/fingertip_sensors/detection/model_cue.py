@@ -67,8 +67,10 @@ class _Run:
             self._book(tn)
 
     def _book(self, t: float) -> None:
-        stuck = self.stepper.stuck
         stroke = self.stroke
+        if not stroke.waiting_for_stick and math.isfinite(stroke.gross_slip):
+            return  # this stroke has nothing left to record
+        stuck = self.stepper.stuck
         if stroke.waiting_for_stick:
             if np.all(stuck[self.loaded]):
                 stroke.waiting_for_stick = False

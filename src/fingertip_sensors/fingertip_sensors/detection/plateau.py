@@ -7,8 +7,9 @@ fits the line on samples old enough not to be under test (a fixed delay, with ex
 forgetting so a slowly softening contact is tracked), standardises each new sample's shortfall
 by the fit's residual noise, and runs a bank of ramp-matched filters over the last 8..128
 samples (the generalised likelihood ratio of a ramp of unknown onset, evaluated at a few
-onsets, each updated in O(1) per sample). It fires when any filter exceeds ``threshold`` (in
-standard deviations); the onset is the lag of the filter that fired.
+onsets, each updated in O(1) per sample). Each filter is judged against the spread it shows
+while nothing happens (at least the white-noise 1), so that a drifting bias raises its bar
+instead of firing it. It fires when any filter exceeds ``threshold`` (in standard deviations).
 
 Only travel counts: a stage at rest predicts no growth, so a drag that stops is never a plateau.
 """
@@ -66,6 +67,9 @@ class PlateauTest:
         self._a = dict.fromkeys(_LAGS, 0.0)
         self._b = dict.fromkeys(_LAGS, 0.0)
         self._norm = {lag: math.sqrt(sum((lag - j) ** 2 for j in range(lag))) for lag in _LAGS}
+        # Each filter's observed spread under no change (1 for white noise); see update().
+        self._spread = dict.fromkeys(_LAGS, 1.0)
+        self._armed = False
         self.stiffness = math.nan
         self.stiffness_z = 0.0
         self.last_statistic = 0.0
@@ -73,13 +77,17 @@ class PlateauTest:
     @property
     def armed(self) -> bool:
         """Enough fit behind the test: samples, a noise estimate, and travel in the fit at least
-        three times the travel under test (a slope error extrapolated looks just like a ramp)."""
+        three times the travel under test (a slope error extrapolated looks just like a ramp).
+        Once armed in a stroke the fit only grows, so the answer is kept."""
+        if self._armed:
+            return True
         if not (self._count >= self.min_fit and math.isfinite(self._var) and self._var > 0.0):
             return False
         w = self._w
         span = math.sqrt(max(self._sxx / w - (self._sx / w) ** 2, 0.0) * 12.0)
         pending = self._pending
-        return bool(pending) and span >= 3.0 * abs(pending[-1][0] - pending[0][0])
+        self._armed = bool(pending) and span >= 3.0 * abs(pending[-1][0] - pending[0][0])
+        return self._armed
 
     def _fit_add(self, s: float, y: float) -> None:
         lam = self._lam
@@ -136,7 +144,12 @@ class PlateauTest:
             old = zs[-lag] if len(zs) >= lag else 0.0
             self._b[lag] = self._b[lag] - self._a[lag] + lag * z
             self._a[lag] = self._a[lag] + z - old
-            stat = self._b[lag] / self._norm[lag]
+            raw = self._b[lag] / self._norm[lag]
+            stat = raw / math.sqrt(self._spread[lag])
+            if len(zs) >= lag and stat < 0.6 * self.threshold:
+                # Drift or coloured noise widens a filter's spread beyond the white-noise 1; the
+                # statistic is judged against the spread it shows while nothing happens.
+                self._spread[lag] = max(1.0, self._spread[lag] + (raw * raw - self._spread[lag]) / 1000.0)
             if stat > best:
                 best, best_lag = stat, lag
         zs.append(z)
