@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from collections.abc import Callable
 
 from fingertip_sensors.detection.core import SlipDetector
 from fingertip_sensors.detection.fingertip import fingertip_from_mapping
@@ -28,7 +29,7 @@ def run(trial_name: str) -> list[float]:
     rows += [("stage", r) for r in streams.stage]
     rows.sort(key=lambda x: float(x[1][0]))
     det = SlipDetector(fingertip_from_mapping(trial.believed_fingertip()))
-    feed = {"micro": det.micro, "load": det.load, "stage": det.stage}
+    feed: dict[str, Callable[..., object]] = {"micro": det.micro, "load": det.load, "stage": det.stage}
     costs: list[float] = []
     clock = time.perf_counter
     for role, r in rows:
