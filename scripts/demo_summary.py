@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from fingertip_sensors.bag_io import open_bag
-from fingertip_sensors.bag_types import make_typestore, register_bag_types
+from fingertip_sensors.bags.reader import open_bag
+from fingertip_sensors.bags.typestore import make_typestore, register_bag_types
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE_BAG = ROOT / "bags/paper"

@@ -11,10 +11,10 @@ import time
 from pathlib import Path
 
 import pytest
-from fingertip_sensors.bag_io import BagError, open_bag
-from fingertip_sensors.bag_sample import SampleTopics, write_sample_bag
-from fingertip_sensors.bag_types import interface_dirs, make_typestore
+from fingertip_sensors.bags.reader import BagError, open_bag
+from fingertip_sensors.bags.typestore import interface_dirs, make_typestore
 from mcap_ros2.reader import read_ros2_messages
+from sample_bag import SampleTopics, write_sample_bag
 
 pytestmark = pytest.mark.ros
 

@@ -16,12 +16,12 @@ from typing import Any
 
 import pytest
 import rclpy
-from fingertip_sensors.bag_io import open_bag
-from fingertip_sensors.bag_sample import SampleTopics, write_sample_bag
-from fingertip_sensors.bag_types import interface_dirs, make_typestore
-from fingertip_sensors.bag_writer import McapBagWriter
+from fingertip_sensors.bags.reader import open_bag
+from fingertip_sensors.bags.typestore import interface_dirs, make_typestore
+from fingertip_sensors.bags.writer import McapBagWriter
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
+from sample_bag import SampleTopics, write_sample_bag
 from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.ros
@@ -69,7 +69,7 @@ def probe(tmp: Path, topics: dict[str, str], expect: int) -> tuple[subprocess.Po
     args = [
         sys.executable,
         "-m",
-        "fingertip_sensors.bag_probe",
+        "fingertip_sensors.benchmark.probe",
         "--expect",
         str(expect),
         "--timeout",

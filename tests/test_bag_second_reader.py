@@ -8,8 +8,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from fingertip_sensors.bag_io import open_bag
-from fingertip_sensors.bag_types import interface_dirs, make_typestore, register_bag_types
+from fingertip_sensors.bags.reader import open_bag
+from fingertip_sensors.bags.typestore import interface_dirs, make_typestore, register_bag_types
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 

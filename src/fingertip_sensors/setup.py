@@ -20,11 +20,11 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "micro_sensor_driver = fingertip_sensors.micro_sensor_node:main",
-            "pd3_driver = fingertip_sensors.pd3_node:main",
-            "sensor_emulator = fingertip_sensors.emulator_node:main",
-            "bag_replay = fingertip_sensors.bag_replay_node:main",
-            "bag_record = fingertip_sensors.bag_record_node:main",
+            "micro_sensor_driver = fingertip_sensors.nodes.sensor_driver:micro_sensor_main",
+            "pd3_driver = fingertip_sensors.nodes.sensor_driver:pd3_main",
+            "sensor_emulator = fingertip_sensors.nodes.sensor_emulator:main",
+            "bag_replay = fingertip_sensors.nodes.bag_replay:main",
+            "bag_record = fingertip_sensors.nodes.bag_record:main",
         ],
     },
 )

@@ -9,8 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from fingertip_sensors.bag_io import BagError, open_bag
-from fingertip_sensors.bag_playback import (
+from fingertip_sensors.bags.playback import (
     PlaybackClock,
     merge_offers,
     output_topic,
@@ -18,18 +17,19 @@ from fingertip_sensors.bag_playback import (
     playback_window,
     select_topics,
 )
-from fingertip_sensors.bag_sample import SENSOR_QOS, SampleTopics, write_sample_bag
-from fingertip_sensors.bag_types import (
+from fingertip_sensors.bags.reader import BagError, open_bag
+from fingertip_sensors.bags.typestore import (
     interface_dirs,
     make_typestore,
     message_definition,
     register_bag_types,
     unknown_types,
 )
-from fingertip_sensors.bag_writer import McapBagWriter
+from fingertip_sensors.bags.writer import McapBagWriter
 from hypothesis import given
 from hypothesis import strategies as st
 from rosbags.interfaces import QosReliability
+from sample_bag import SENSOR_QOS, SampleTopics, write_sample_bag
 
 EVENT = "fingertip_msgs/msg/SlipEvent"
 

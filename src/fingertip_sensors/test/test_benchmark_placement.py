@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from fingertip_sensors.benchmark import _cpu_seconds, _placements, _thread_cpu
+from fingertip_sensors.benchmark.drivers import _cpu_seconds, _placements, _thread_cpu
 
 
 def test_pinned_puts_the_driver_and_the_rest_on_different_cpus() -> None:

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from fingertip_sensors.calibration import CalibrationError, calibration_from_dict, load_calibration
+from fingertip_sensors.device.calibration import CalibrationError, calibration_from_dict, load_calibration
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import random
 
 import pytest
-from fingertip_sensors.codec import CODEC_NAMES, check_fits, make_decoder, make_encoder
-from fingertip_sensors.dle_codec import DLE, ETX, STX
-from fingertip_sensors.frame import FrameLayout, RawFrame
+from fingertip_sensors.device.codec import CODEC_NAMES, check_fits, make_decoder, make_encoder
+from fingertip_sensors.device.dle_codec import DLE, ETX, STX
+from fingertip_sensors.device.frame import FrameLayout, RawFrame
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

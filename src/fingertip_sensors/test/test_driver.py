@@ -9,12 +9,12 @@ from pathlib import Path
 
 import pytest
 from _polling import wait_for
-from fingertip_sensors.calibration import Calibration, load_calibration
-from fingertip_sensors.codec import make_decoder, make_encoder
-from fingertip_sensors.driver import LinkState, Sample, SensorDriver
-from fingertip_sensors.emulator import Emulator, Faults, PtyLink, SentFrame
-from fingertip_sensors.signal_source import StickSlipWaveform
-from fingertip_sensors.transport import SerialTransport, TransportError
+from fingertip_sensors.device.calibration import Calibration, load_calibration
+from fingertip_sensors.device.codec import make_decoder, make_encoder
+from fingertip_sensors.device.driver import LinkState, Sample, SensorDriver
+from fingertip_sensors.device.transport import SerialTransport, TransportError
+from fingertip_sensors.emulation.emulator import Emulator, Faults, PtyLink, SentFrame
+from fingertip_sensors.emulation.sources import StickSlipWaveform
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 SENSORS = {"pd3": "dle", "micro_sensor": "hexline"}

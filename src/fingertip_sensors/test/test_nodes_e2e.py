@@ -23,10 +23,10 @@ rclpy = pytest.importorskip("rclpy")
 
 from _polling import wait_for  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from fingertip_sensors.calibration import Calibration, load_calibration  # noqa: E402
-from fingertip_sensors.codec import make_encoder  # noqa: E402
-from fingertip_sensors.emulator import Emulator, PtyLink, SentFrame  # noqa: E402
-from fingertip_sensors.signal_source import IndexedRamp  # noqa: E402
+from fingertip_sensors.device.calibration import Calibration, load_calibration  # noqa: E402
+from fingertip_sensors.device.codec import make_encoder  # noqa: E402
+from fingertip_sensors.emulation.emulator import Emulator, PtyLink, SentFrame  # noqa: E402
+from fingertip_sensors.emulation.sources import IndexedRamp  # noqa: E402
 from geometry_msgs.msg import WrenchStamped  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
 from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402

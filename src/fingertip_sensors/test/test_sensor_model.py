@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fingertip_sensors.sensor_model import ChannelModel, SampleClock, sample_times
+from fingertip_sensors.emulation.sensor_model import ChannelModel, SamplingModel, sample_times
 
 
 def test_quantisation_saturation_and_bias() -> None:
@@ -28,13 +28,13 @@ def test_noise_and_drift_statistics_and_seed() -> None:
 
 def test_clock_jitter_drops_and_bursts() -> None:
     rng = np.random.default_rng(3)
-    exact = sample_times(SampleClock(1000.0), 0.0, 1.0, rng)
+    exact = sample_times(SamplingModel(1000.0), 0.0, 1.0, rng)
     assert exact.size == 1000 and np.allclose(np.diff(exact), 1e-3)
-    jittery = sample_times(SampleClock(1000.0, jitter_std=1e-4), 0.0, 1.0, rng)
+    jittery = sample_times(SamplingModel(1000.0, jitter_std=1e-4), 0.0, 1.0, rng)
     assert np.all(np.diff(jittery) > 0)
     lossy = sample_times(
-        SampleClock(1000.0, drop_probability=0.1, burst_rate_hz=2.0, burst_length_s=0.05), 0.0, 10.0, rng
+        SamplingModel(1000.0, drop_probability=0.1, burst_rate_hz=2.0, burst_length_s=0.05), 0.0, 10.0, rng
     )
     assert 7000 < lossy.size < 9000
     with pytest.raises(ValueError, match="jitter_std"):
-        SampleClock(1000.0, jitter_std=1e-3)
+        SamplingModel(1000.0, jitter_std=1e-3)

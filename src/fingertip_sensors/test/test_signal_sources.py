@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 
 import pytest
-from fingertip_sensors.signal_source import ModelWrench, RecordedWrench
+from fingertip_sensors.emulation.sources import ModelWrench, RecordedWrench
 
 OUTPUTS = ("force.x", "force.z", "torque.y")
 

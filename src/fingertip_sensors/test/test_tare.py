@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from fingertip_sensors.tare import Tare
+from fingertip_sensors.device.tare import Tare
 
 
 def test_tare_averages_and_resets() -> None:

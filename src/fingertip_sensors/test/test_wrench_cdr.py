@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from fingertip_sensors.wrench_cdr import WrenchCdr
+from fingertip_sensors.device.wrench_cdr import WrenchCdr
 
 serialization = pytest.importorskip("rclpy.serialization")
 WrenchStamped = pytest.importorskip("geometry_msgs.msg").WrenchStamped

@@ -22,7 +22,7 @@ import struct
 from collections.abc import Sequence
 from operator import itemgetter
 
-from fingertip_sensors.calibration import WRENCH_FIELDS
+from fingertip_sensors.device.calibration import WRENCH_FIELDS
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"
 _NS = 1_000_000_000

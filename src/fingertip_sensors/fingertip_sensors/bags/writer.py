@@ -24,7 +24,7 @@ from mcap.writer import CompressionType, Writer
 from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import dump_qos_v9
 
-from .bag_io import BagError
+from fingertip_sensors.bags.reader import BagError
 
 __all__ = ["McapBagWriter"]
 

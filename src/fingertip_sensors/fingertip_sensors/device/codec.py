@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from fingertip_sensors.csv_codec import CsvDecoder, CsvEncoder
-from fingertip_sensors.dle_codec import DleDecoder, DleEncoder
-from fingertip_sensors.frame import CodecStats, FrameLayout, RawFrame
-from fingertip_sensors.hexline_codec import HexLineDecoder, HexLineEncoder
+from fingertip_sensors.device.csv_codec import CsvDecoder, CsvEncoder
+from fingertip_sensors.device.dle_codec import DleDecoder, DleEncoder
+from fingertip_sensors.device.frame import CodecStats, FrameLayout, RawFrame
+from fingertip_sensors.device.hexline_codec import HexLineDecoder, HexLineEncoder
 
 
 class Decoder(Protocol):

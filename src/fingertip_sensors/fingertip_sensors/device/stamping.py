@@ -26,8 +26,8 @@ class Stamp(NamedTuple):
 _new_stamp = tuple.__new__
 
 
-class SampleClock:
-    """Turns (counter, receive time) into (stamp, lost count)."""
+class CounterStamper:
+    """Stamps a real device's samples: (counter, receive time) in, (stamp, lost count) out."""
 
     def __init__(
         self,

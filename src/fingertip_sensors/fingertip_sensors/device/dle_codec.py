@@ -16,7 +16,7 @@ import struct
 from functools import reduce
 from operator import xor
 
-from fingertip_sensors.frame import CodecStats, FrameLayout, RawFrame
+from fingertip_sensors.device.frame import CodecStats, FrameLayout, RawFrame
 
 DLE = 0x10
 STX = 0x02

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from fingertip_sensors.frame import TEMPERATURE_COUNTS, FrameLayout
+from fingertip_sensors.device.frame import TEMPERATURE_COUNTS, FrameLayout
 
 WRENCH_FIELDS: tuple[str, ...] = ("force.x", "force.y", "force.z", "torque.x", "torque.y", "torque.z")
 

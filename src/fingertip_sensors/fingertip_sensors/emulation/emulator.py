@@ -20,10 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
-from fingertip_sensors.calibration import Calibration
-from fingertip_sensors.codec import Encoder
-from fingertip_sensors.frame import RawFrame
-from fingertip_sensors.signal_source import Source
+from fingertip_sensors.device.calibration import Calibration
+from fingertip_sensors.device.codec import Encoder
+from fingertip_sensors.device.frame import RawFrame
+from fingertip_sensors.emulation.sources import Source
 
 
 class Link(Protocol):

@@ -1,8 +1,9 @@
 """Benchmark of bag_replay against its targets; prints figures, asserts nothing.
 
-``python -m fingertip_sensors.bag_benchmark`` (inside ``. scripts/env.sh``): replays a fresh bag of
-two 1 kHz WrenchStamped streams into ``bag_probe`` in another process, once at rate 1 (timing error
-of each arrival against the recording) and once at each higher rate (loss, order).
+``python -m fingertip_sensors.benchmark.replay`` (inside ``. scripts/env.sh``): replays a fresh bag
+of two 1 kHz WrenchStamped streams into the probe (``benchmark.probe``) in another process, once at
+rate 1 (timing error of each arrival against the recording) and once at each higher rate (loss,
+order).
 """
 
 from __future__ import annotations
@@ -16,36 +17,45 @@ from pathlib import Path
 
 import numpy as np
 
-from .bag_io import open_bag
-from .bag_sample import SampleTopics, write_sample_bag
-from .bag_types import interface_dirs, make_typestore
+from fingertip_model import topics
+from fingertip_sensors.bags.qos import rosbags_qos
+from fingertip_sensors.bags.reader import open_bag
+from fingertip_sensors.bags.typestore import interface_dirs, make_typestore, message_definition
+from fingertip_sensors.bags.writer import McapBagWriter
+from fingertip_sensors.benchmark.drivers import installed_executable
+from fingertip_sensors.device.wrench_cdr import WrenchCdr
 
-_REPLAY = Path(__file__).resolve().parents[3] / "install/fingertip_sensors/lib/fingertip_sensors/bag_replay"
+_WRENCH = "geometry_msgs/msg/WrenchStamped"
+_STREAMS = (topics.absolute(topics.MICRO_SENSOR), topics.absolute(topics.LOAD_CELL))
+_START_NS = 1_700_000_000_000_000_000
+_PERIOD_NS = 1_000_000
+
+
+def _write_bag(path: Path, seconds: float) -> None:
+    """Two 1 kHz WrenchStamped streams, the second a quarter period after the first (two
+    free-running devices); the values count the samples."""
+    msgdef, digest = message_definition(make_typestore(interface_dirs()), _WRENCH)
+    encoders = [WrenchCdr(frame, ("force.x", "force.z", "torque.y")) for frame in ("micro", "load")]
+    with McapBagWriter(path) as writer:
+        for topic in _STREAMS:
+            writer.add_topic(topic, _WRENCH, msgdef, digest, [rosbags_qos(topics.SENSOR_PUBLISHER)])
+        for i in range(round(seconds * 1e9 / _PERIOD_NS)):
+            stamp = _START_NS + i * _PERIOD_NS
+            for k, (topic, encoder) in enumerate(zip(_STREAMS, encoders, strict=True)):
+                value = (1 - 3 * k) * 1e-3 * i
+                writer.write(topic, stamp + k * _PERIOD_NS // 4, encoder.encode(stamp, (value, 1.0, value)))
 
 
 def _run(bag: Path, tmp: Path, rate: float, expect: int) -> list[tuple[str, int, bytes]]:
     out = tmp / f"probe_{rate}.pkl"
-    wrench = "geometry_msgs/msg/WrenchStamped"
+    listen = [arg for topic in _STREAMS for arg in ("--topic", f"{topic}={_WRENCH}")]
     probe = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "fingertip_sensors.bag_probe",
-            "--expect",
-            str(expect),
-            "--timeout",
-            "60",
-            "--out",
-            str(out),
-            "--topic",
-            f"{SampleTopics.MICRO}={wrench}",
-            "--topic",
-            f"{SampleTopics.LOAD_CELL}={wrench}",
-        ]
+        [sys.executable, "-m", "fingertip_sensors.benchmark.probe", "--expect", str(expect),
+         "--timeout", "60", "--out", str(out), *listen]
     )
     subprocess.run(
         [
-            str(_REPLAY),
+            str(installed_executable("bag_replay")),
             "--ros-args",
             "-p",
             f"bag:={bag}",
@@ -54,7 +64,7 @@ def _run(bag: Path, tmp: Path, rate: float, expect: int) -> list[tuple[str, int,
             "-p",
             "wait_for_subscribers:=30.0",
             "-p",
-            "topics:=[/fingertip/micro_sensor/wrench, /fingertip/load_cell/wrench]",
+            f"topics:=[{', '.join(_STREAMS)}]",
         ],
         check=True,
         capture_output=True,
@@ -69,18 +79,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=5.0, help="bag length [s]")
     parser.add_argument("--rates", type=float, nargs="*", default=[20.0, 40.0])
     args = parser.parse_args(argv)
-    store = make_typestore(interface_dirs())
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         bag = tmp / "two_streams"
-        write_sample_bag(bag, store, duration_s=args.seconds, events=())
+        _write_bag(bag, args.seconds)
         with open_bag(bag) as b:
             recorded = [(m.topic, m.timestamp, m.data) for m in b.messages()]
         for rate in [1.0, *args.rates]:
             got = _run(bag, tmp, rate, len(recorded))
             per_topic_ok = all(
                 [x[2] for x in got if x[0] == t] == [x[2] for x in recorded if x[0] == t]
-                for t in (SampleTopics.MICRO, SampleTopics.LOAD_CELL)
+                for t in _STREAMS
             )
             line = (
                 f"rate {rate:5.1f}: published {len(recorded)}, received {len(got)}, "

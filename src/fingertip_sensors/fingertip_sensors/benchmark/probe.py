@@ -2,7 +2,7 @@
 
 Checks a replay from outside the replaying process: it subscribes raw (no deserialisation),
 stamps each arrival with ``time.monotonic_ns``, and on exit writes ``(topic, arrival_ns, bytes)``
-records to a pickle file. Run ``python -m fingertip_sensors.bag_probe --help``.
+records to a pickle file. Run ``python -m fingertip_sensors.benchmark.probe --help``.
 Used by the tests and the benchmark.
 """
 

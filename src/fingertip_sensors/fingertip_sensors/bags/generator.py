@@ -1,6 +1,6 @@
 """Generate the bundled synthetic bags from the model core plus explicit sensor models.
 
-Run ``python -m fingertip_sensors.bag_generator --out bags`` (``--only NAME`` for one). Each bag
+Run ``python -m fingertip_sensors.bags.generator --out bags`` (``--only NAME`` for one). Each bag
 is a rosbag2 directory (metadata version 9, MCAP, zstd chunks) holding the topics of
 docs/CONVENTIONS.md sampled from ``fingertip_model.simulate(scene, solver="event")`` through the
 sensor models of ``sensor_model``, and the model's true slip events on
@@ -19,10 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from .bag_sample import SENSOR_QOS
-from .bag_types import interface_dirs, make_typestore, message_definition
-from .bag_writer import McapBagWriter
-from .sensor_model import ChannelModel, SampleClock, sample_times
+from fingertip_model import topics
+from fingertip_sensors.bags.qos import rosbags_qos
+from fingertip_sensors.bags.typestore import interface_dirs, make_typestore, message_definition
+from fingertip_sensors.bags.writer import McapBagWriter
+from fingertip_sensors.emulation.sensor_model import ChannelModel, SamplingModel, sample_times
 
 __all__ = ["RECORDINGS", "Recording", "generate"]
 
@@ -36,30 +37,30 @@ START_NS = 1_700_000_000_000_000_000  # bag time of t = 0 (an arbitrary fixed ep
 KIND_END, KIND_CENTRE, KIND_GROSS = 0, 1, 2  # SlipEvent.KIND_*
 
 
-_DEFAULT_MICRO_CLOCK = SampleClock(1000.0, jitter_std=20e-6)
+_DEFAULT_MICRO_CLOCK = SamplingModel(1000.0, jitter_std=20e-6)
 _DEFAULT_MICRO_SHEAR = ChannelModel(noise_std=5e-5, quantum=2e-5, full_scale=0.05, drift_std=1e-5)
 _DEFAULT_MICRO_NORMAL = ChannelModel(noise_std=1e-4, quantum=5e-5, full_scale=0.5, drift_std=2e-5)
 _DEFAULT_MICRO_MOMENT = ChannelModel(noise_std=5e-7, quantum=2e-7, full_scale=5e-4)
-_DEFAULT_LOAD_CLOCK = SampleClock(1000.0, jitter_std=10e-6)
+_DEFAULT_LOAD_CLOCK = SamplingModel(1000.0, jitter_std=10e-6)
 _DEFAULT_LOAD_FRICTION = ChannelModel(noise_std=2e-3, quantum=1e-3, full_scale=10.0, drift_std=5e-4)
 _DEFAULT_LOAD_NORMAL = ChannelModel(noise_std=2e-3, quantum=1e-3, full_scale=10.0, drift_std=5e-4)
 _DEFAULT_LOAD_MOMENT = ChannelModel(noise_std=2e-5, quantum=1e-5, full_scale=0.1)
-_DEFAULT_STAGE_CLOCK = SampleClock(100.0)
+_DEFAULT_STAGE_CLOCK = SamplingModel(100.0)
 
 
 @dataclass(frozen=True)
 class Sensors:
     """The sensor models of one recording."""
 
-    micro_clock: SampleClock = _DEFAULT_MICRO_CLOCK
+    micro_clock: SamplingModel = _DEFAULT_MICRO_CLOCK
     micro_shear: ChannelModel = _DEFAULT_MICRO_SHEAR
     micro_normal: ChannelModel = _DEFAULT_MICRO_NORMAL
     micro_moment: ChannelModel = _DEFAULT_MICRO_MOMENT
-    load_clock: SampleClock = _DEFAULT_LOAD_CLOCK
+    load_clock: SamplingModel = _DEFAULT_LOAD_CLOCK
     load_friction: ChannelModel = _DEFAULT_LOAD_FRICTION
     load_normal: ChannelModel = _DEFAULT_LOAD_NORMAL
     load_moment: ChannelModel = _DEFAULT_LOAD_MOMENT
-    stage_clock: SampleClock = _DEFAULT_STAGE_CLOCK
+    stage_clock: SamplingModel = _DEFAULT_STAGE_CLOCK
 
 
 @dataclass(frozen=True)
@@ -74,12 +75,12 @@ class Recording:
 
 
 _FAULTY = Sensors(
-    micro_clock=SampleClock(
+    micro_clock=SamplingModel(
         1000.0, jitter_std=50e-6, drop_probability=0.02, burst_rate_hz=1.0, burst_length_s=0.05
     ),
     # A shear axis set to a too-small range: it saturates before the centre slips.
     micro_shear=ChannelModel(noise_std=5e-5, quantum=2e-5, full_scale=0.005, drift_std=1e-5),
-    load_clock=SampleClock(
+    load_clock=SamplingModel(
         1000.0, jitter_std=10e-6, drop_probability=0.01, burst_rate_hz=0.5, burst_length_s=0.1
     ),
 )
@@ -168,7 +169,7 @@ def generate(
             (TRUTH, "fingertip_msgs/msg/SlipEvent"),
         ):
             msgdef, digest = message_definition(store, msgtype)
-            writer.add_topic(topic, msgtype, msgdef, digest, [SENSOR_QOS])
+            writer.add_topic(topic, msgtype, msgdef, digest, [rosbags_qos(topics.SENSOR_PUBLISHER)])
         for stamp, topic, data in records:
             writer.write(topic, stamp, data)
     return {

@@ -16,12 +16,12 @@ from dataclasses import dataclass, replace
 from operator import sub
 from typing import NamedTuple
 
-from fingertip_sensors.calibration import Calibration
-from fingertip_sensors.codec import Decoder
-from fingertip_sensors.frame import STATUS_OVERLOAD, RawFrame
-from fingertip_sensors.sample_clock import SampleClock
-from fingertip_sensors.tare import Tare
-from fingertip_sensors.transport import Transport, TransportError
+from fingertip_sensors.device.calibration import Calibration
+from fingertip_sensors.device.codec import Decoder
+from fingertip_sensors.device.frame import STATUS_OVERLOAD, RawFrame
+from fingertip_sensors.device.stamping import CounterStamper
+from fingertip_sensors.device.tare import Tare
+from fingertip_sensors.device.transport import Transport, TransportError
 
 
 class LinkState(enum.Enum):
@@ -106,8 +106,8 @@ class SensorDriver:
         per read), e.g. when the node's clock switches to or from simulated time."""
         self._on_sample = on_sample
         self._on_state = on_state
-        self._sample_clock = SampleClock(rate_hz, calibration.layout.counter_modulus, use_counter)
-        self._stamp = self._sample_clock.stamp
+        self._stamper = CounterStamper(rate_hz, calibration.layout.counter_modulus, use_counter)
+        self._stamp = self._stamper.stamp
         self._convert = calibration.converter()
         self._silence_s = silence_timeout_s
         self._backoff_initial = backoff_initial_s
@@ -152,7 +152,7 @@ class SensorDriver:
             resyncs=codec.resyncs,
             bytes_discarded=codec.bytes_discarded,
             saturated_samples=self._saturated,
-            counter_jumps=self._sample_clock.counter_jumps,
+            counter_jumps=self._stamper.counter_jumps,
             sink_errors=self._sink_errors,
             last_error=base.last_error or self._sink_error,
         )
@@ -184,7 +184,7 @@ class SensorDriver:
                 continue
             self._set_state(LinkState.CONNECTED, f"opened {transport.description}", connected=True)
             self._decoder.reset()
-            self._sample_clock.reconnect()  # an outage still shows as a counter gap
+            self._stamper.reconnect()  # an outage still shows as a counter gap
             try:
                 if self._read_until_fault():
                     backoff = self._backoff_initial

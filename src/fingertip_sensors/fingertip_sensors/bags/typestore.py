@@ -15,7 +15,7 @@ from typing import Any
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from .bag_io import Bag, BagError
+from fingertip_sensors.bags.reader import Bag, BagError
 
 __all__ = [
     "interface_dirs",

@@ -2,7 +2,7 @@
 
 Run from a shell with ``. scripts/env.sh`` (loopback DDS, a domain of its own)::
 
-    python -m fingertip_sensors.benchmark [--duration 60] [--corrupt-duration 20] [--sensor pd3 ...]
+    python -m fingertip_sensors.benchmark.drivers [--duration 60] [--corrupt-duration 20] [--sensor pd3 ...]
 
 Per sensor it starts the installed driver executable against an emulator on a real pty (in this
 process), subscribes to the wrench topic, and prints: samples sent and received, lost samples (the
@@ -35,10 +35,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from fingertip_sensors.calibration import load_calibration, shipped_calibration
-from fingertip_sensors.codec import make_encoder
-from fingertip_sensors.emulator import Emulator, Faults, PtyLink, SentFrame
-from fingertip_sensors.signal_source import IndexedRamp
+from fingertip_sensors.device.calibration import load_calibration, shipped_calibration
+from fingertip_sensors.device.codec import make_encoder
+from fingertip_sensors.emulation.emulator import Emulator, Faults, PtyLink, SentFrame
+from fingertip_sensors.emulation.sources import IndexedRamp
 
 _SENSORS = {
     "pd3": ("pd3_driver", "/fingertip/load_cell/wrench", "pd3.yaml", "dle"),
@@ -47,7 +47,8 @@ _SENSORS = {
 _MODULUS = 20000
 
 
-def _executable(name: str) -> Path:
+def installed_executable(name: str) -> Path:
+    """The installed executable ``name`` of this package, found through ``AMENT_PREFIX_PATH``."""
     prefix = os.environ.get("AMENT_PREFIX_PATH", "").split(":")
     for root in prefix:
         candidate = Path(root) / "lib" / "fingertip_sensors" / name
@@ -213,7 +214,7 @@ def bench(
         log = open(Path(tmp) / "driver.log", "wb")  # noqa: SIM115  # closed after the process ends
         args = ["--ros-args", "-p", f"port:={link.link_path}", "-p", f"sample_rate:={rate_hz}"]
         driver = subprocess.Popen(
-            [str(_executable(exe)), *args, "-p", "diagnostics_period:=0.5"], stdout=log, stderr=log
+            [str(installed_executable(exe)), *args, "-p", "diagnostics_period:=0.5"], stdout=log, stderr=log
         )
         if driver_cpus is not None:
             _pin(driver.pid, driver_cpus)  # it starts its threads later; they inherit the mask

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import pytest
-from fingertip_sensors.sample_clock import SampleClock
+from fingertip_sensors.device.stamping import CounterStamper
 
 MS = 1_000_000
 
 
 def test_clock_counts_lost_samples_across_wrap() -> None:
-    clock = SampleClock(1000.0)
+    clock = CounterStamper(1000.0)
     first = clock.stamp(65534, 0)
     assert first.reanchored and first.stamp_ns == 0
     assert clock.stamp(65535, 1 * MS).lost == 0
@@ -19,7 +19,7 @@ def test_clock_counts_lost_samples_across_wrap() -> None:
 
 
 def test_clock_stamps_from_the_counter_not_the_arrival() -> None:
-    clock = SampleClock(1000.0)
+    clock = CounterStamper(1000.0)
     clock.stamp(0, 10 * MS)
     # Three samples arrive together, late: their stamps keep the device's spacing.
     stamps = [clock.stamp(i, 15 * MS).stamp_ns for i in (1, 2, 3)]
@@ -28,7 +28,7 @@ def test_clock_stamps_from_the_counter_not_the_arrival() -> None:
 
 
 def test_clock_never_stamps_after_arrival_and_follows_a_slow_device() -> None:
-    clock = SampleClock(1000.0)
+    clock = CounterStamper(1000.0)
     # A device 0.05 % slow: sample n arrives at n * 1.0005 ms.
     for n in range(20000):
         receive = round(n * 1.0005 * MS)
@@ -38,7 +38,7 @@ def test_clock_never_stamps_after_arrival_and_follows_a_slow_device() -> None:
 
 
 def test_clock_reanchors_on_counter_restart_and_reset() -> None:
-    clock = SampleClock(1000.0)
+    clock = CounterStamper(1000.0)
     clock.stamp(100, 0)
     clock.stamp(101, MS)
     restarted = clock.stamp(0, 2 * MS)  # a rebooted device starts its counter over
@@ -51,13 +51,13 @@ def test_clock_reanchors_on_counter_restart_and_reset() -> None:
 
 
 def test_clock_receive_time_fallback() -> None:
-    clock = SampleClock(1000.0, use_counter=False)
+    clock = CounterStamper(1000.0, use_counter=False)
     clock.stamp(0, 0)
     assert clock.stamp(1, 5 * MS).stamp_ns == 5 * MS
 
 
 def test_reconnect_counts_the_outage_gap_and_reanchors() -> None:
-    clock = SampleClock(1000.0)
+    clock = CounterStamper(1000.0)
     clock.stamp(100, 0)
     clock.stamp(101, 1 * MS)
     clock.reconnect()
@@ -69,7 +69,7 @@ def test_reconnect_counts_the_outage_gap_and_reanchors() -> None:
 
 
 def test_reconnect_after_a_restart_or_a_long_outage_counts_nothing() -> None:
-    clock = SampleClock(1000.0)
+    clock = CounterStamper(1000.0)
     clock.stamp(30000, 0)
     clock.reconnect()
     # The device restarted (counter near 0 after 100 ms): the gap does not fit the time.

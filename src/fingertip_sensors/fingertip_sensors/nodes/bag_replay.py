@@ -35,8 +35,7 @@ from rosbags.interfaces import Qos
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from .bag_io import Bag, BagError, open_bag
-from .bag_playback import (
+from fingertip_sensors.bags.playback import (
     PlaybackClock,
     PlaybackWindow,
     merge_offers,
@@ -45,7 +44,8 @@ from .bag_playback import (
     playback_window,
     select_topics,
 )
-from .bag_types import interface_dirs, make_typestore, register_bag_types, unknown_types
+from fingertip_sensors.bags.reader import Bag, BagError, open_bag
+from fingertip_sensors.bags.typestore import interface_dirs, make_typestore, register_bag_types, unknown_types
 
 _CLOCK_MODES = ("off", "per_message", "rate")
 # Used when a bag recorded no QoS: the suite's sensor-driver profile (CONVENTIONS.md).

@@ -29,9 +29,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
-from .bag_io import BagError
-from .bag_types import interface_dirs, make_typestore, message_definition
-from .bag_writer import McapBagWriter
+from fingertip_sensors.bags.reader import BagError
+from fingertip_sensors.bags.typestore import interface_dirs, make_typestore, message_definition
+from fingertip_sensors.bags.writer import McapBagWriter
 
 _SPECS = [
     ParameterSpec("output", "", "directory of the new rosbag2 bag; must not exist yet [-]"),

@@ -1,8 +1,9 @@
 """Synthetic sensor models: what a real force sensor does to a true signal.
 
 Each channel applies, in this order: bias (constant plus a random-walk drift), white Gaussian
-noise, saturation at the full-scale range, and quantisation to the converter's step. The sample
-clock has jitter and samples can be lost (independent dropouts and bursts). Everything is drawn
+noise, saturation at the full-scale range, and quantisation to the converter's step. A
+``SamplingModel`` says when samples are taken: a nominal rate with jitter, and samples that are
+lost (independent dropouts and bursts). Everything is drawn
 from one ``numpy.random.Generator`` so that a seed reproduces a recording exactly. SI units.
 Pure numpy; reusable by the device emulator.
 """
@@ -14,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ChannelModel", "SampleClock", "sample_times"]
+__all__ = ["ChannelModel", "SamplingModel", "sample_times"]
 
 FloatArray = NDArray[np.float64]
 
@@ -57,8 +58,8 @@ class ChannelModel:
 
 
 @dataclass(frozen=True)
-class SampleClock:
-    """A sensor's sampling: nominal rate, timing jitter and lost samples."""
+class SamplingModel:
+    """When a synthetic sensor takes its samples: nominal rate, timing jitter and lost samples."""
 
     rate_hz: float
     jitter_std: float = 0.0  # standard deviation of each sample's time error [s]
@@ -68,20 +69,22 @@ class SampleClock:
 
     def __post_init__(self) -> None:
         if not self.rate_hz > 0:
-            raise ValueError(f"SampleClock.rate_hz is {self.rate_hz!r}; expected > 0 Hz")
+            raise ValueError(f"SamplingModel.rate_hz is {self.rate_hz!r}; expected > 0 Hz")
         if not 0 <= self.jitter_std < 0.5 / self.rate_hz:
             # Jitter beyond half a period would reorder samples, which no real sensor does.
             raise ValueError(
-                f"SampleClock.jitter_std is {self.jitter_std!r} s; expected in [0, {0.5 / self.rate_hz}) s"
+                f"SamplingModel.jitter_std is {self.jitter_std!r} s; expected in [0, {0.5 / self.rate_hz}) s"
             )
         if not 0 <= self.drop_probability < 1:
-            raise ValueError(f"SampleClock.drop_probability is {self.drop_probability!r}; expected in [0, 1)")
+            raise ValueError(
+                f"SamplingModel.drop_probability is {self.drop_probability!r}; expected in [0, 1)"
+            )
         if self.burst_rate_hz < 0 or self.burst_length_s < 0:
-            raise ValueError("SampleClock burst_rate_hz and burst_length_s must be >= 0")
+            raise ValueError("SamplingModel burst_rate_hz and burst_length_s must be >= 0")
 
 
-def sample_times(clock: SampleClock, start: float, stop: float, rng: np.random.Generator) -> FloatArray:
-    """The instants [s] in [start, stop) at which ``clock`` delivers a sample, lost ones removed."""
+def sample_times(clock: SamplingModel, start: float, stop: float, rng: np.random.Generator) -> FloatArray:
+    """The instants [s] in [start, stop) at which ``clock`` takes a sample, lost ones removed."""
     n = int(np.floor((stop - start) * clock.rate_hz))
     nominal = start + np.arange(n) / clock.rate_hz
     t = nominal + (rng.normal(0.0, clock.jitter_std, n) if clock.jitter_std > 0 else 0.0)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import re
 
-from fingertip_sensors.frame import TEMPERATURE_COUNTS, CodecStats, FrameLayout, RawFrame
+from fingertip_sensors.device.frame import TEMPERATURE_COUNTS, CodecStats, FrameLayout, RawFrame
 
 _MAX_LINE = 128
 _COUNT_LIMIT = 1 << 31

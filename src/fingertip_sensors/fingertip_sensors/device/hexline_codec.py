@@ -15,7 +15,7 @@ import re
 from functools import reduce
 from operator import xor
 
-from fingertip_sensors.frame import TEMPERATURE_COUNTS, CodecStats, FrameLayout, RawFrame
+from fingertip_sensors.device.frame import TEMPERATURE_COUNTS, CodecStats, FrameLayout, RawFrame
 
 _COUNT_BITS = 24
 _COUNT_MIN = -(1 << (_COUNT_BITS - 1))

@@ -1,8 +1,8 @@
 """Short sample bags written with ``rosbags`` itself (either storage, metadata version 8 or 9).
 
-Used by the tests and the benchmark as "freshly written" input, independent of this suite's own
-writer: two WrenchStamped streams at a chosen rate plus a few custom ``SlipEvent`` messages, so that
-a custom type travels through every path. Message contents are a deterministic counter, not physics.
+The bag tests' "freshly written" input, independent of this suite's own writer: two WrenchStamped
+streams at a chosen rate plus a few custom ``SlipEvent`` messages, so that a custom type travels
+through every path. Message contents are a deterministic counter, not physics.
 """
 
 from __future__ import annotations
@@ -11,29 +11,20 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
 
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from fingertip_sensors.bags.qos import rosbags_qos
+from fingertip_sensors.bags.typestore import message_definition
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys.store import Typestore
 
-from .bag_types import message_definition
+from fingertip_model import topics
 
 __all__ = ["SENSOR_QOS", "SampleTopics", "write_sample_bag"]
 
 WRENCH = "geometry_msgs/msg/WrenchStamped"
 SLIP_EVENT = "fingertip_msgs/msg/SlipEvent"
 
-# CONVENTIONS.md: sensor drivers publish reliable, keep-last 100.
-SENSOR_QOS = Qos(
-    QosHistory.KEEP_LAST,
-    100,
-    QosReliability.RELIABLE,
-    QosDurability.VOLATILE,
-    QosTime(0, 0),
-    QosTime(0, 0),
-    QosLiveliness.AUTOMATIC,
-    QosTime(0, 0),
-    False,
-)
+# What a sensor driver offers (docs/CONVENTIONS.md), as a bag stores it.
+SENSOR_QOS = rosbags_qos(topics.SENSOR_PUBLISHER)
 
 
 class SampleTopics:

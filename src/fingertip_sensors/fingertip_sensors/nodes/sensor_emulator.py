@@ -16,10 +16,10 @@ from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
-from fingertip_sensors.calibration import CalibrationError, load_calibration, shipped_calibration
-from fingertip_sensors.codec import CODEC_NAMES, check_fits, make_encoder
-from fingertip_sensors.emulator import Emulator, Faults, Link, PtyLink, UdpLink
-from fingertip_sensors.signal_source import ModelWrench, RecordedWrench, Source, StickSlipWaveform
+from fingertip_sensors.device.calibration import CalibrationError, load_calibration, shipped_calibration
+from fingertip_sensors.device.codec import CODEC_NAMES, check_fits, make_encoder
+from fingertip_sensors.emulation.emulator import Emulator, Faults, Link, PtyLink, UdpLink
+from fingertip_sensors.emulation.sources import ModelWrench, RecordedWrench, Source, StickSlipWaveform
 
 _SENSORS = {"pd3": ("pd3.yaml", "dle"), "micro_sensor": ("micro_sensor.yaml", "hexline")}
 _FAULTS = ("noise_counts", "drop_byte_probability", "corrupt_probability")

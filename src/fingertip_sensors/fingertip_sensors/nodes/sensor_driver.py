@@ -25,11 +25,16 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from fingertip_sensors.calibration import Calibration, CalibrationError, load_calibration, shipped_calibration
-from fingertip_sensors.codec import CODEC_NAMES, check_fits, make_decoder
-from fingertip_sensors.driver import DriverStats, LinkState, Sample, SensorDriver
-from fingertip_sensors.transport import SerialTransport, Transport, UdpTransport
-from fingertip_sensors.wrench_cdr import WrenchCdr
+from fingertip_sensors.device.calibration import (
+    Calibration,
+    CalibrationError,
+    load_calibration,
+    shipped_calibration,
+)
+from fingertip_sensors.device.codec import CODEC_NAMES, check_fits, make_decoder
+from fingertip_sensors.device.driver import DriverStats, LinkState, Sample, SensorDriver
+from fingertip_sensors.device.transport import SerialTransport, Transport, UdpTransport
+from fingertip_sensors.device.wrench_cdr import WrenchCdr
 
 # REP 2003: sensor drivers publish reliable; consumers pick sensor-data (best effort) QoS.
 WRENCH_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -323,3 +328,13 @@ def run(profile: SensorProfile, args: list[str] | None = None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def micro_sensor_main(args: list[str] | None = None) -> None:
+    """``micro_sensor_driver``: the 3-axis micro force sensor at the centre of the fingertip."""
+    sys.exit(run(MICRO_SENSOR, args))
+
+
+def pd3_main(args: list[str] | None = None) -> None:
+    """``pd3_driver``: the Nitta PD3-32-10-105 3-axis load cell above the fingertip."""
+    sys.exit(run(PD3, args))
