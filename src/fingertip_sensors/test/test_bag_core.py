@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from fingertip_model.topics import QosChoice
 from fingertip_sensors.bags.playback import (
     PlaybackClock,
     merge_offers,
@@ -17,6 +18,7 @@ from fingertip_sensors.bags.playback import (
     playback_window,
     select_topics,
 )
+from fingertip_sensors.bags.qos import REPLAY_FALLBACK, publisher_choice, rosbags_qos, subscription_choice
 from fingertip_sensors.bags.reader import BagError, open_bag
 from fingertip_sensors.bags.typestore import (
     interface_dirs,
@@ -28,7 +30,7 @@ from fingertip_sensors.bags.typestore import (
 from fingertip_sensors.bags.writer import McapBagWriter
 from hypothesis import given
 from hypothesis import strategies as st
-from rosbags.interfaces import QosReliability
+from rosbags.interfaces import QosDurability, QosHistory, QosReliability
 from sample_bag import SENSOR_QOS, SampleTopics, write_sample_bag
 
 EVENT = "fingertip_msgs/msg/SlipEvent"
@@ -173,6 +175,24 @@ def test_merge_offers() -> None:
     best_effort = SENSOR_QOS._replace(reliability=QosReliability.BEST_EFFORT, depth=5)
     merged = merge_offers([SENSOR_QOS, best_effort])
     assert merged is not None and merged.reliability == QosReliability.BEST_EFFORT and merged.depth == 100
+
+
+def test_a_replay_offers_what_the_bag_recorded() -> None:
+    latched, keep_all = QosChoice("reliable", 1, "transient_local"), QosChoice("reliable", 0)
+    for choice in (QosChoice("reliable", 100), QosChoice("best_effort", 5), latched, keep_all):
+        assert publisher_choice(rosbags_qos(choice)) == choice
+    assert publisher_choice(None) == REPLAY_FALLBACK
+    # Discovery data carries no history: the bag holds UNKNOWN/0, the replay keeps a deep history.
+    unknown = SENSOR_QOS._replace(history=QosHistory.UNKNOWN, depth=0)
+    assert publisher_choice(unknown) == QosChoice("reliable", REPLAY_FALLBACK.depth)
+    assert publisher_choice(SENSOR_QOS._replace(depth=0)).depth == REPLAY_FALLBACK.depth
+
+
+def test_a_recorder_asks_only_for_what_every_publisher_offers() -> None:
+    latched = SENSOR_QOS._replace(durability=QosDurability.TRANSIENT_LOCAL)
+    best_effort = SENSOR_QOS._replace(reliability=QosReliability.BEST_EFFORT)
+    assert subscription_choice([latched, latched], 1000) == QosChoice("reliable", 1000, "transient_local")
+    assert subscription_choice([latched, best_effort], 7) == QosChoice("best_effort", 7, "volatile")
 
 
 def test_clock_rate_pause_and_rate_change() -> None:

@@ -3,9 +3,11 @@
 ``run_node(MyNode, args)`` initialises rclpy, builds the node, spins it and tears everything
 down, whatever ends the run. Ctrl-C and an external shutdown end it quietly with status 0; a
 ``StartupError`` raised while the node is built (a refused parameter, a missing file) is printed
-as one line per reason, ``<node>: cannot start: <reason>``, and ends it with status 2, as the
-package READMEs document. A node that needs its own loop (a recorder that must close its bag on
-SIGINT) defines ``spin(executor) -> int`` and returns its exit status from it.
+as one line per reason, ``<node>: cannot start: <reason>``, and ends it with the error's status:
+2 unless the node documents another for that cause (the bag nodes exit 1 for a bag they cannot
+play or write), as the package READMEs document. A node that needs its own loop (a recorder
+that must close its bag on SIGINT) defines ``spin(executor) -> int`` and returns its exit status
+from it.
 
     def main(args: list[str] | None = None) -> None:
         sys.exit(run_node(ModelNode, args))
@@ -25,16 +27,18 @@ __all__ = ["StartupError", "run_node"]
 
 
 class StartupError(ValueError):
-    """The node cannot start; each element of ``reasons`` is one line for the user."""
+    """The node cannot start; each element of ``reasons`` is one line for the user, ``status`` the
+    process exit status."""
 
-    def __init__(self, *reasons: str) -> None:
+    def __init__(self, *reasons: str, status: int = 2) -> None:
         super().__init__("; ".join(reasons))
         self.reasons = reasons
+        self.status = status
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None, *, name: str | None = None,
              threads: int = 1, **init_options: Any) -> int:
-    """Run one node until it ends; return the process exit status (0, or 2 for a start-up error).
+    """Run one node until it ends; return the process exit status (0, or a start-up error's status).
 
     ``threads`` > 1 spins a multi-threaded executor (for nodes whose callbacks may block, such as
     a driver's services beside its reader); ``init_options`` go to ``rclpy.init`` (for example
@@ -48,7 +52,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *, name
             except StartupError as error:
                 for reason in error.reasons:
                     print(f"{label}: cannot start: {reason}", file=sys.stderr)
-                return 2
+                return error.status
             executor: Executor = (MultiThreadedExecutor(num_threads=threads) if threads > 1
                                   else SingleThreadedExecutor())
             executor.add_node(node)

@@ -1,15 +1,14 @@
-"""bag_probe: a raw subscriber in a process of its own that keeps what it receives.
+"""A raw subscriber in a process of its own that keeps what it receives.
 
 Checks a replay from outside the replaying process: it subscribes raw (no deserialisation),
 stamps each arrival with ``time.monotonic_ns``, and on exit writes ``(topic, arrival_ns, bytes)``
 records to a pickle file. Run ``python -m fingertip_sensors.benchmark.probe --help``.
-Used by the tests and the benchmark.
+The replay benchmark measures with it; the replay and record tests use it as their receiver.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import pickle
 import signal
 import sys
@@ -19,8 +18,13 @@ from types import FrameType
 from typing import Any
 
 import rclpy
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from fingertip_model.ros import qos
+from fingertip_model.ros.messages import message_class
+from fingertip_model.topics import QosChoice
 from rclpy.signals import SignalHandlerOptions
+
+# Keep-all reliable: the probe must not be the one that drops messages.
+_KEEP_ALL = qos.profile(QosChoice("reliable", 0))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,17 +50,14 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
-    # Keep-all reliable: the probe must not be the one that drops messages.
-    qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
     for spec in args.topic:
         topic, _, msgtype = spec.partition("=")
-        package, _, name = msgtype.partition("/msg/")
-        cls = getattr(importlib.import_module(f"{package}.msg"), name)
+        cls = message_class(msgtype)
 
         def _cb(data: Any, topic: str = topic) -> None:
             received.append((topic, time.monotonic_ns(), bytes(data)))
 
-        node.create_subscription(cls, topic, _cb, qos, raw=True)
+        node.create_subscription(cls, topic, _cb, _KEEP_ALL, raw=True)
     from rclpy.experimental import EventsExecutor  # noqa: PLC0415  # the fast executor keeps up at 40 kHz
 
     executor = EventsExecutor()

@@ -2,16 +2,15 @@
 
 Topics are subscribed once the graph shows a publisher (the type comes from the graph), with a QoS
 adapted to the publishers' offers, which are stored in the bag for the replay. The writing is
-``bag_writer.McapBagWriter``; the definitions come from ``bag_types``. SIGINT and SIGTERM only set
-a flag (no I/O in the handler): the main loop then closes the bag, leaving a complete one. A
-periodic flush bounds what a hard kill can lose. See ``doc/bags.md``.
+``bags.writer.McapBagWriter``; the definitions come from ``bags.typestore``. SIGINT and SIGTERM
+only set a flag (no I/O in the handler): the node's own loop then closes the bag, leaving a
+complete one. A periodic flush bounds what a hard kill can lose. See ``doc/bags.md``.
 
 Exit status: 0 after a clean stop, 1 when the bag cannot be written, 2 for a bad parameter.
 """
 
 from __future__ import annotations
 
-import importlib
 import math
 import signal
 import sys
@@ -20,15 +19,19 @@ import time
 from types import FrameType
 from typing import Any
 
-import rclpy
+from fingertip_model.ros import qos
+from fingertip_model.ros.entry import StartupError, run_node
+from fingertip_model.ros.messages import message_class
 from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
+from fingertip_model import topics
+from fingertip_sensors.bags.qos import subscription_choice
 from fingertip_sensors.bags.reader import BagError
 from fingertip_sensors.bags.typestore import interface_dirs, make_typestore, message_definition
 from fingertip_sensors.bags.writer import McapBagWriter
@@ -73,7 +76,7 @@ _SPECS = [
 
 
 class BagRecordNode(Node):
-    """Records the requested topics; ``close()`` finishes the bag."""
+    """Records the requested topics until a signal (or ``max_duration``), then finishes the bag."""
 
     def __init__(self) -> None:
         super().__init__("bag_record")
@@ -85,24 +88,19 @@ class BagRecordNode(Node):
             errors.append("parameter topics is empty; expected at least one absolute topic name")
         if not self.params["output"]:
             errors.append("parameter output is empty; expected the path of a new bag directory")
-        self.exit_code = 0
+        if errors:
+            raise StartupError(*errors)
         self.stop_requested = threading.Event()
         self._lock = threading.Lock()
-        self._writer: McapBagWriter | None = None
-        self._pending = [t if t.startswith("/") else "/" + t for t in self.params["topics"]]
+        self._pending = [topics.absolute(t) for t in self.params["topics"]]
         self._subs: dict[str, Any] = {}
-        if errors:
-            for reason in errors:
-                self.get_logger().error(reason)
-            self.exit_code = 2
-            return
         try:
             self._store = make_typestore(interface_dirs())
-            self._writer = McapBagWriter(self.params["output"], compression=self.params["compression"])
+            self._writer: McapBagWriter | None = McapBagWriter(
+                self.params["output"], compression=self.params["compression"]
+            )
         except BagError as err:
-            self.get_logger().error(str(err))
-            self.exit_code = 1
-            return
+            raise StartupError(str(err), status=1) from err
         self._started = time.monotonic()
         self.create_timer(self.params["discovery_period"], self._discover)
         self.create_timer(self.params["flush_period"], self._flush)
@@ -119,9 +117,8 @@ class BagRecordNode(Node):
             msgtype = infos[0].topic_type
             try:
                 msgdef, type_hash = message_definition(self._store, msgtype)
-                package, _, name = msgtype.partition("/msg/")
-                cls = getattr(importlib.import_module(f"{package}.msg"), name)
-            except (BagError, ImportError, AttributeError) as err:
+                cls = message_class(msgtype)
+            except (BagError, LookupError) as err:
                 self.get_logger().error(f"cannot record {topic} of type {msgtype}: {err}")
                 self._pending.remove(topic)
                 continue
@@ -140,15 +137,7 @@ class BagRecordNode(Node):
             self.get_logger().info(f"subscribed to {topic} ({msgtype})")
 
     def _request_qos(self, offers: list[Qos]) -> QoSProfile:
-        # As rosbag2 does: reliable/transient-local only when every publisher offers it, so all match.
-        reliable = all(o.reliability == QosReliability.RELIABLE for o in offers)
-        transient = all(o.durability == QosDurability.TRANSIENT_LOCAL for o in offers)
-        return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=self.params["depth"],
-            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE,
-        )
+        return qos.profile(subscription_choice(offers, self.params["depth"]))
 
     def _on_message(self, topic: str, data: bytes) -> None:
         stamp = self.get_clock().now().nanoseconds
@@ -160,6 +149,21 @@ class BagRecordNode(Node):
         with self._lock:
             if self._writer is not None:
                 self._writer.flush()
+
+    def spin(self, executor: Executor) -> int:
+        """Record until SIGINT/SIGTERM (or max_duration), then close the bag; the exit status."""
+
+        def _on_signal(signum: int, frame: FrameType | None) -> None:
+            self.stop_requested.set()  # only a flag: the bag is closed by the loop below
+
+        signal.signal(signal.SIGINT, _on_signal)
+        signal.signal(signal.SIGTERM, _on_signal)
+        try:
+            while not self.stop_requested.is_set():
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            self.close()
+        return 0
 
     def close(self) -> None:
         """Finish the bag (footer, summary, metadata.yaml) and log what it holds."""
@@ -196,26 +200,9 @@ def _to_rosbags_qos(profile: QoSProfile) -> Qos:
 
 def main(args: list[str] | None = None) -> None:
     """Entry point: record until SIGINT/SIGTERM (or max_duration), then close the bag."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = BagRecordNode()
-    code = node.exit_code
-    if code == 0:
-
-        def _on_signal(signum: int, frame: FrameType | None) -> None:
-            node.stop_requested.set()  # only a flag: the bag is closed by the main loop below
-
-        signal.signal(signal.SIGINT, _on_signal)
-        signal.signal(signal.SIGTERM, _on_signal)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            while not node.stop_requested.is_set():
-                executor.spin_once(timeout_sec=0.05)
-        finally:
-            node.close()
-    node.destroy_node()
-    rclpy.try_shutdown()
-    sys.exit(code)
+    # rclpy's own handlers would end the spin with an exception; the node's only set a flag.
+    sys.exit(run_node(BagRecordNode, args, name="bag_record",
+                      signal_handler_options=SignalHandlerOptions.NO))
 
 
 if __name__ == "__main__":

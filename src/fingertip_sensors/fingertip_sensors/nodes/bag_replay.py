@@ -1,7 +1,8 @@
 """bag_replay: publish a recorded bag's serialized messages on their topics, with the recorded timing.
 
 The node only wires parameters, publishers, services and a playback thread to the pure cores
-``bag_io`` (reading), ``bag_types`` (validation) and ``bag_playback`` (selection and timing).
+``bags.reader`` (reading), ``bags.typestore`` (validation), ``bags.playback`` (selection and
+timing) and ``bags.qos`` (the offered QoS).
 Bytes go out exactly as recorded (``Publisher.publish`` accepts CDR bytes), so nothing is
 deserialised. See ``doc/bags.md`` for parameters, services and examples.
 
@@ -11,7 +12,6 @@ Exit status: 0 at the end of the bag (or on SIGINT/SIGTERM), 1 when the bag cann
 
 from __future__ import annotations
 
-import importlib
 import json
 import math
 import signal
@@ -22,19 +22,21 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-import rclpy
+from fingertip_model.ros import qos
+from fingertip_model.ros.entry import StartupError, run_node
+from fingertip_model.ros.messages import message_class
 from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
-from rosbags.interfaces import Qos
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
+from fingertip_model import topics
 from fingertip_sensors.bags.playback import (
     PlaybackClock,
     PlaybackWindow,
@@ -44,14 +46,11 @@ from fingertip_sensors.bags.playback import (
     playback_window,
     select_topics,
 )
+from fingertip_sensors.bags.qos import publisher_choice
 from fingertip_sensors.bags.reader import Bag, BagError, open_bag
 from fingertip_sensors.bags.typestore import interface_dirs, make_typestore, register_bag_types, unknown_types
 
 _CLOCK_MODES = ("off", "per_message", "rate")
-# Used when a bag recorded no QoS: the suite's sensor-driver profile (CONVENTIONS.md).
-# Deep enough for a second of two 1 kHz streams: a reliable keep-last writer drops what a slow
-# reader has not acknowledged once its history is full.
-_DEFAULT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 _SPECS = [
     ParameterSpec("bag", "", "path of the rosbag2 directory or .mcap/.db3 file to play [-]"),
@@ -134,13 +133,12 @@ _SPECS = [
 
 
 class BagReplayNode(Node):
-    """Plays one bag; ``run()`` returns the exit status."""
+    """Plays one bag; ``spin()`` plays it and returns the exit status."""
 
     def __init__(self) -> None:
         super().__init__("bag_replay")
-        # Collect every bad start-up value, so that the exit (status 2) reports all of them.
-        parameters = ParameterSet(self, _SPECS, collect_errors=True)
-        self.params, errors = parameters.values, parameters.errors
+        # Refused parameters raise one StartupError naming each of them (exit status 2).
+        self.params = ParameterSet(self, _SPECS).values
         self.exit_code = 0
         self._stop = threading.Event()
         self._cond = threading.Condition()
@@ -150,17 +148,10 @@ class BagReplayNode(Node):
         self._pclock: PlaybackClock | None = None
         self._pubs: dict[str, Publisher] = {}
         self._clock_out: Publisher | None = None
-        if errors:
-            for reason in errors:
-                self.get_logger().error(reason)
-            self.exit_code = 2
-            return
         try:
             self._prepare()
         except (BagError, ValueError) as err:
-            self.get_logger().error(str(err))
-            self.exit_code = 1
-            return
+            raise StartupError(str(err), status=1) from err
         # Post-set: runs only once the validators accepted the new value.
         self.add_post_set_parameters_callback(self._on_rate)
         self.create_service(Trigger, "~/pause", self._srv_pause)
@@ -203,11 +194,11 @@ class BagReplayNode(Node):
             self._pubs[topic] = self.create_publisher(
                 _message_class(info.msgtype, topic),
                 output_topic(topic, self._remaps),
-                _qos(merge_offers(info.qos)),
+                qos.profile(publisher_choice(merge_offers(info.qos))),
             )
             self._counts[topic] = 0
         if p["clock"] != "off":
-            self._clock_out = self.create_publisher(Clock, "/clock", QoSProfile(depth=10))
+            self._clock_out = self.create_publisher(Clock, topics.CLOCK, QoSProfile(depth=10))
         self._pclock = PlaybackClock(
             self._window.start_ns, time.monotonic(), p["rate"], paused=p["start_paused"]
         )
@@ -323,7 +314,24 @@ class BagReplayNode(Node):
                     self.params["rate"] = param.value
                     self._cond.notify_all()
 
-    # --- end ------------------------------------------------------------------------------
+    # --- run and end ------------------------------------------------------------------------
+    def spin(self, executor: Executor) -> int:
+        """Play in a thread of its own while the executor serves services and parameters; report
+        at the end; the exit status."""
+
+        def _on_signal(signum: int, frame: FrameType | None) -> None:
+            self.stop()
+
+        signal.signal(signal.SIGINT, _on_signal)
+        signal.signal(signal.SIGTERM, _on_signal)
+        player = threading.Thread(target=self.play, name="bag_replay", daemon=True)
+        player.start()
+        while not self.stopped:
+            executor.spin_once(timeout_sec=0.05)
+        player.join()
+        self.report()
+        return self.exit_code
+
     def stop(self) -> None:
         """Ask the playback thread to end (signal handler)."""
         self._stop.set()
@@ -355,44 +363,22 @@ class BagReplayNode(Node):
         return report
 
     def destroy_node(self) -> None:
-        """Close the bag with the node."""
-        if self._bag is not None:
-            self._bag.close()
+        """Close the bag with the node (also of a node whose start failed: the context's shutdown
+        destroys it)."""
+        bag = getattr(self, "_bag", None)
+        if bag is not None:
+            bag.close()
         super().destroy_node()
 
 
 def _message_class(msgtype: str, topic: str) -> Any:
-    package, _, name = msgtype.partition("/msg/")
     try:
-        return getattr(importlib.import_module(f"{package}.msg"), name)
-    except (ImportError, AttributeError) as err:
+        return message_class(msgtype)
+    except LookupError as err:
         raise BagError(
             f"topic {topic} has type {msgtype}, whose Python interface is not installed ({err}); "
             "install its message package or exclude the topic"
         ) from err
-
-
-def _qos(offer: Qos | None) -> QoSProfile:
-    if offer is None:
-        return _DEFAULT_QOS
-    # Enum values of rosbags and rmw agree; deadline, lifespan and liveliness are left at their
-    # defaults as rosbag2 does, since they do not decide whether a message is delivered.
-    # The graph does not carry history and depth, so a bag recorded from discovery data holds
-    # UNKNOWN/0 there (rosbag2 records the same); fall back to the suite's keep-last 1000.
-    history = HistoryPolicy(offer.history.value)
-    depth = offer.depth
-    if history not in (HistoryPolicy.KEEP_LAST, HistoryPolicy.KEEP_ALL) or (
-        history == HistoryPolicy.KEEP_LAST and depth < 1
-    ):
-        history, depth = HistoryPolicy.KEEP_LAST, _DEFAULT_QOS.depth
-    reliability = ReliabilityPolicy(offer.reliability.value)
-    durability = DurabilityPolicy(offer.durability.value)
-    return QoSProfile(
-        history=history,
-        depth=max(depth, 1),
-        reliability=ReliabilityPolicy.RELIABLE if reliability == ReliabilityPolicy.UNKNOWN else reliability,
-        durability=DurabilityPolicy.VOLATILE if durability == DurabilityPolicy.UNKNOWN else durability,
-    )
 
 
 def _clock_msg(stamp_ns: int) -> Clock:
@@ -403,28 +389,9 @@ def _clock_msg(stamp_ns: int) -> Clock:
 
 def main(args: list[str] | None = None) -> None:
     """Entry point: play, report, exit with 0 at the end of the bag."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = BagReplayNode()
-    code = node.exit_code
-    if code == 0:
-
-        def _on_signal(signum: int, frame: FrameType | None) -> None:
-            node.stop()
-
-        signal.signal(signal.SIGINT, _on_signal)
-        signal.signal(signal.SIGTERM, _on_signal)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        player = threading.Thread(target=node.play, name="bag_replay", daemon=True)
-        player.start()
-        while not node.stopped:
-            executor.spin_once(timeout_sec=0.05)
-        player.join()
-        node.report()
-        code = node.exit_code
-    node.destroy_node()
-    rclpy.try_shutdown()
-    sys.exit(code)
+    # rclpy's own handlers would end the spin with an exception; the node's stop the playback.
+    sys.exit(run_node(BagReplayNode, args, name="bag_replay",
+                      signal_handler_options=SignalHandlerOptions.NO))
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""The ROS side of a sensor driver: parameters, the wrench publisher, tare services, diagnostics.
+"""``micro_sensor_driver`` and ``pd3_driver``: one driver node, parameterised by the sensor's profile.
 
 The reading, decoding, stamping and calibration live in the pure-Python ``SensorDriver``; this
 module wires it to ROS. Samples are published from the driver's reader thread (rclpy publishers
@@ -12,19 +12,20 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from fingertip_model.ros import qos
+from fingertip_model.ros.entry import StartupError, run_node
 from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
 from geometry_msgs.msg import WrenchStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import ClockChange, JumpThreshold, TimeJump
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from fingertip_model import topics
 from fingertip_sensors.device.calibration import (
     Calibration,
     CalibrationError,
@@ -32,12 +33,10 @@ from fingertip_sensors.device.calibration import (
     shipped_calibration,
 )
 from fingertip_sensors.device.codec import CODEC_NAMES, check_fits, make_decoder
+from fingertip_sensors.device.diagnostics import driver_report
 from fingertip_sensors.device.driver import DriverStats, LinkState, Sample, SensorDriver
 from fingertip_sensors.device.transport import SerialTransport, Transport, UdpTransport
 from fingertip_sensors.device.wrench_cdr import WrenchCdr
-
-# REP 2003: sensor drivers publish reliable; consumers pick sensor-data (best effort) QoS.
-WRENCH_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 
 @dataclass(frozen=True)
@@ -56,7 +55,7 @@ class SensorProfile:
 
 MICRO_SENSOR = SensorProfile(
     node_name="micro_sensor_driver",
-    topic="fingertip/micro_sensor/wrench",
+    topic=topics.MICRO_SENSOR,
     calibration="micro_sensor.yaml",
     codec="hexline",
     port="/dev/ttyACM0",
@@ -66,7 +65,7 @@ MICRO_SENSOR = SensorProfile(
 )
 PD3 = SensorProfile(
     node_name="pd3_driver",
-    topic="fingertip/load_cell/wrench",
+    topic=topics.LOAD_CELL,
     calibration="pd3.yaml",
     codec="dle",
     port="/dev/ttyUSB0",
@@ -126,20 +125,23 @@ class DriverNode(Node):
         self.params = ParameterSet(self, _specs(profile))
         p = self.params
         if p["reconnect_backoff_initial"] > p["reconnect_backoff_max"]:
-            raise ValueError(
+            raise StartupError(
                 f"parameter reconnect_backoff_initial={p['reconnect_backoff_initial']} exceeds "
                 f"reconnect_backoff_max={p['reconnect_backoff_max']}; allowed is initial <= max"
             )
-        self.calibration: Calibration = load_calibration(p["calibration_file"])
+        try:
+            self.calibration: Calibration = load_calibration(p["calibration_file"])
+        except CalibrationError as error:
+            raise StartupError(str(error)) from error
         try:
             check_fits(p["codec"], self.calibration.adc_range)
         except ValueError as error:
-            raise ValueError(f"parameter codec={p['codec']!r}: {error}") from error
+            raise StartupError(f"parameter codec={p['codec']!r}: {error}") from error
         self._fields: Sequence[str] = self.calibration.outputs
         self._cdr = WrenchCdr(p["frame_id"], self._fields)
         self.params.on_change = self._on_parameter
-        self._publisher = self.create_publisher(WrenchStamped, profile.topic, WRENCH_QOS)
-        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._publisher = self.create_publisher(WrenchStamped, profile.topic, qos.SENSOR_PUBLISHER)
+        self._diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         services = MutuallyExclusiveCallbackGroup()
         self.create_service(Trigger, "~/tare", self._tare, callback_group=services)
         self.create_service(Trigger, "~/reset_tare", self._reset_tare, callback_group=services)
@@ -171,8 +173,7 @@ class DriverNode(Node):
             post_callback=self._on_clock_change,
         )
         self.driver.clock_ns = self._clock_source(self._ros_clock.ros_time_is_active)
-        self._last_stats: DriverStats = self.driver.stats()
-        self._report_stats = self._last_stats
+        self._report_stats: DriverStats = self.driver.stats()
         self._last_sample: Sample | None = None
         # The publisher's C handle takes the serialised bytes directly: Publisher.publish wraps the
         # same call in the handle's context manager (keeps it from being destroyed mid-call) and
@@ -252,89 +253,35 @@ class DriverNode(Node):
 
     def _report(self) -> None:
         stats = self.driver.stats()
-        last = self._last_sample
         previous, self._report_stats = self._report_stats, stats
-        status = DiagnosticStatus()
-        status.name = f"{self.get_fully_qualified_name()}: {self.calibration.sensor}"
-        status.hardware_id = self._hardware_id
-        new_lost = stats.lost_samples - previous.lost_samples
-        new_bad = (stats.checksum_errors + stats.malformed_frames) - (
-            previous.checksum_errors + previous.malformed_frames
+        report = driver_report(
+            stats, previous, self._last_sample, self.driver.tare.bias, self.driver.handling_ns
         )
-        new_saturated = stats.saturated_samples - previous.saturated_samples
-        if stats.state is not LinkState.CONNECTED:
-            status.level = DiagnosticStatus.ERROR
-            status.message = f"{stats.state.value}: {stats.last_error}"
-        elif new_lost or new_bad or new_saturated:
-            status.level = DiagnosticStatus.WARN
-            status.message = (
-                f"{new_lost} lost, {new_bad} bad frames, {new_saturated} saturated samples since last report"
-            )
-        else:
-            status.level = DiagnosticStatus.OK
-            status.message = "streaming"
-        values = {
-            "connection": stats.state.value,
-            "rate_hz": f"{stats.rate_since(previous):.1f}",
-            "samples": str(stats.samples),
-            "lost_samples": str(stats.lost_samples),
-            "checksum_errors": str(stats.checksum_errors),
-            "malformed_frames": str(stats.malformed_frames),
-            "resyncs": str(stats.resyncs),
-            "bytes_discarded": str(stats.bytes_discarded),
-            "saturated_samples": str(stats.saturated_samples),
-            "saturated_now": str(last is not None and last.saturated),
-            "connects": str(stats.connects),
-            "counter_jumps": str(stats.counter_jumps),
-            "tare_bias": ", ".join(f"{b:.6g}" for b in self.driver.tare.bias),
-            "last_error": stats.last_error,
-        }
-        handling = sorted(self.driver.handling_ns)
-        if handling:
-            values["read_to_publish_ms_median"] = f"{handling[len(handling) // 2] / 1e6:.3f}"
-            values["read_to_publish_ms_p99"] = f"{handling[int(0.99 * (len(handling) - 1))] / 1e6:.3f}"
-        if last is not None and last.temperature_c is not None:
-            values["temperature_c"] = f"{last.temperature_c:.2f}"
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        array = DiagnosticArray()
+        status = DiagnosticStatus(
+            name=f"{self.get_fully_qualified_name()}: {self.calibration.sensor}",
+            hardware_id=self._hardware_id,
+            level=bytes([report.level]),
+            message=report.message,
+            values=[KeyValue(key=k, value=v) for k, v in report.values.items()],
+        )
+        array = DiagnosticArray(status=[status])
         array.header.stamp = self._ros_clock.now().to_msg()
-        array.status = [status]
         self._diagnostics.publish(array)
 
     def destroy_node(self) -> None:
-        # Also reached when the constructor failed before the driver existed.
+        # Also reached through the context's shutdown when the constructor failed before the
+        # driver existed.
         driver = getattr(self, "driver", None)
         if driver is not None:
             driver.stop()
         super().destroy_node()
 
 
-def run(profile: SensorProfile, args: list[str] | None = None) -> int:
-    """Entry point shared by the driver executables; returns the process exit status."""
-    rclpy.init(args=args)
-    try:
-        node = DriverNode(profile)
-    except (CalibrationError, ValueError, rclpy.exceptions.InvalidParameterValueException) as error:
-        print(f"{profile.node_name}: cannot start: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = MultiThreadedExecutor(num_threads=2)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
 def micro_sensor_main(args: list[str] | None = None) -> None:
     """``micro_sensor_driver``: the 3-axis micro force sensor at the centre of the fingertip."""
-    sys.exit(run(MICRO_SENSOR, args))
+    sys.exit(run_node(partial(DriverNode, MICRO_SENSOR), args, name=MICRO_SENSOR.node_name, threads=2))
 
 
 def pd3_main(args: list[str] | None = None) -> None:
     """``pd3_driver``: the Nitta PD3-32-10-105 3-axis load cell above the fingertip."""
-    sys.exit(run(PD3, args))
+    sys.exit(run_node(partial(DriverNode, PD3), args, name=PD3.node_name, threads=2))

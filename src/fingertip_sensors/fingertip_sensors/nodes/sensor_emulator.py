@@ -11,12 +11,11 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-import rclpy
+from fingertip_model.ros.entry import StartupError, run_node
 from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
-from fingertip_sensors.device.calibration import CalibrationError, load_calibration, shipped_calibration
+from fingertip_sensors.device.calibration import load_calibration, shipped_calibration
 from fingertip_sensors.device.codec import CODEC_NAMES, check_fits, make_encoder
 from fingertip_sensors.emulation.emulator import Emulator, Faults, Link, PtyLink, UdpLink
 from fingertip_sensors.emulation.sources import ModelWrench, RecordedWrench, Source, StickSlipWaveform
@@ -67,6 +66,14 @@ class EmulatorNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("sensor_emulator", **kwargs)
         self.params = ParameterSet(self, _specs())
+        try:
+            self.emulator = self._emulator()
+        except (ValueError, OSError) as error:  # a calibration, scene, bag or link that is unusable
+            raise StartupError(str(error)) from error
+        self.params.on_change = self._changed
+        self.emulator.start()
+
+    def _emulator(self) -> Emulator:
         p = self.params
         calibration_name, default_codec = _SENSORS[p["sensor"]]
         calibration = load_calibration(p["calibration_file"] or shipped_calibration(calibration_name))
@@ -88,7 +95,7 @@ class EmulatorNode(Node):
         else:
             source = StickSlipWaveform(centre=p["sensor"] == "micro_sensor")
         link: Link = PtyLink(p["link_path"]) if p["link"] == "pty" else UdpLink(p["udp_host"], p["udp_port"])
-        self.emulator = Emulator(
+        emulator = Emulator(
             link,
             make_encoder(codec, calibration.layout),
             calibration,
@@ -99,10 +106,9 @@ class EmulatorNode(Node):
         )
         if p["plugged"]:
             link.plug()
-        self.emulator.paused = p["silent"]
-        self.params.on_change = self._changed
-        self.emulator.start()
+        emulator.paused = p["silent"]
         self.get_logger().info(f"emulating {calibration.sensor} with codec {codec} on {link.description}")
+        return emulator
 
     def _faults(self) -> Faults:
         p = self.params
@@ -129,22 +135,7 @@ class EmulatorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    try:
-        node = EmulatorNode()
-    except (CalibrationError, ValueError, OSError, rclpy.exceptions.InvalidParameterValueException) as error:
-        print(f"sensor_emulator: cannot start: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    sys.exit(run_node(EmulatorNode, args, name="sensor_emulator"))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,47 @@
+"""The drivers' diagnostics policy: level, message and values from two statistics snapshots."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from fingertip_sensors.device.diagnostics import Level, driver_report
+from fingertip_sensors.device.driver import DriverStats, LinkState, Sample
+
+CONNECTED = DriverStats(LinkState.CONNECTED, taken_at=10.0, samples=1000, connects=1)
+
+
+def test_a_quiet_interval_is_ok_and_reports_the_rate_since_the_last_report() -> None:
+    later = replace(CONNECTED, taken_at=10.5, samples=1500)
+    report = driver_report(later, CONNECTED, None, (0.0, 0.0, 0.0))
+    assert (report.level, report.message) == (Level.OK, "streaming")
+    assert report.values["rate_hz"] == "1000.0"
+    assert report.values["samples"] == "1500" and report.values["connection"] == "connected"
+    assert report.values["saturated_now"] == "False" and report.values["tare_bias"] == "0, 0, 0"
+    assert "temperature_c" not in report.values and "read_to_publish_ms_median" not in report.values
+
+
+def test_new_lost_bad_or_saturated_samples_warn_with_the_counts_of_the_interval() -> None:
+    earlier = replace(CONNECTED, lost_samples=7, checksum_errors=1, saturated_samples=2)
+    later = replace(earlier, taken_at=11.0, lost_samples=10, checksum_errors=2, malformed_frames=1)
+    report = driver_report(later, earlier, None, (0.0,))
+    assert report.level is Level.WARN
+    assert report.message == "3 lost, 2 bad frames, 0 saturated samples since last report"
+    assert report.values["lost_samples"] == "10"  # the totals, not the interval's
+    saturated = replace(earlier, taken_at=11.0, saturated_samples=3)
+    assert driver_report(saturated, earlier, None, (0.0,)).level is Level.WARN
+
+
+def test_a_link_that_is_not_connected_is_an_error_with_its_reason() -> None:
+    down = replace(CONNECTED, state=LinkState.DISCONNECTED, last_error="cannot open /dev/ttyUSB0")
+    report = driver_report(down, CONNECTED, None, (0.0,))
+    assert (report.level, report.message) == (Level.ERROR, "disconnected: cannot open /dev/ttyUSB0")
+    assert int(Level.ERROR) == 2  # diagnostic_msgs/DiagnosticStatus.ERROR
+
+
+def test_the_last_sample_and_the_handling_delays_are_reported() -> None:
+    sample = Sample(5, 6, 1, (0.1,), 31.257, True)
+    report = driver_report(CONNECTED, CONNECTED, sample, (0.5,), [3_000_000, 1_000_000, 2_000_000])
+    assert report.values["saturated_now"] == "True" and report.values["temperature_c"] == "31.26"
+    assert report.values["read_to_publish_ms_median"] == "2.000"
+    assert report.values["read_to_publish_ms_p99"] == "2.000"
+    assert report.values["tare_bias"] == "0.5"
