@@ -11,9 +11,11 @@ import numpy as np
 from fingertip_sensors.bags.reader import open_bag
 from fingertip_sensors.bags.typestore import make_typestore, register_bag_types
 
+from fingertip_model import topics
+
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE_BAG = ROOT / "bags/paper"
-LOAD_CELL = "/fingertip/load_cell/wrench"
+LOAD_CELL = topics.absolute(topics.LOAD_CELL)
 
 
 def _model(out: Path) -> list[str]:

@@ -28,11 +28,11 @@ SENSOR_QOS = rosbags_qos(topics.SENSOR_PUBLISHER)
 
 
 class SampleTopics:
-    """Topic names of a sample bag."""
+    """Topic names of a sample bag, as a recorder in the root namespace stores them."""
 
-    MICRO = "/fingertip/micro_sensor/wrench"
-    LOAD_CELL = "/fingertip/load_cell/wrench"
-    EVENTS = "/fingertip/ground_truth/slip_events"
+    MICRO = topics.absolute(topics.MICRO_SENSOR)
+    LOAD_CELL = topics.absolute(topics.LOAD_CELL)
+    EVENTS = topics.absolute(topics.GROUND_TRUTH)
 
 
 def write_sample_bag(

@@ -35,6 +35,8 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
+from fingertip_model import topics  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[3]
 EXE = ROOT / "install" / "fingertip_sensors" / "lib" / "fingertip_sensors"
 CONFIG = Path(__file__).resolve().parents[1] / "config"
@@ -94,7 +96,7 @@ class Graph:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.diagnostics: list[DiagnosticArray] = []
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 100)
+        self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.diagnostics.append, 100)
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
 
@@ -152,14 +154,14 @@ def sensors(graph: Graph, tmp_path_factory: pytest.TempPathFactory) -> Iterator[
     tmp = tmp_path_factory.mktemp("ptys")
     started = {
         "pd3": _start_sensor(
-            graph, tmp, "pd3", "pd3_driver", topic="/fingertip/load_cell/wrench", codec="dle"
+            graph, tmp, "pd3", "pd3_driver", topic=topics.absolute(topics.LOAD_CELL), codec="dle"
         ),
         "micro_sensor": _start_sensor(
             graph,
             tmp,
             "micro_sensor",
             "micro_sensor_driver",
-            topic="/fingertip/micro_sensor/wrench",
+            topic=topics.absolute(topics.MICRO_SENSOR),
             codec="hexline",
         ),
     }
@@ -349,7 +351,7 @@ def test_emulator_executable_feeds_a_driver_over_udp(graph: Graph, ros_env: dict
         port = probe.getsockname()[1]
     received: list[WrenchStamped] = []
     subscription = graph.node.create_subscription(
-        WrenchStamped, "/udp/fingertip/load_cell/wrench", received.append, COUNTING_QOS
+        WrenchStamped, "/udp" + topics.absolute(topics.LOAD_CELL), received.append, COUNTING_QOS
     )
     udp = ["-p", "udp_host:=127.0.0.1", "-p", f"udp_port:={port}"]
     processes = [
@@ -382,7 +384,7 @@ def test_emulator_unplugged_and_silent_are_reported_and_recovered(
 ) -> None:
     received: list[WrenchStamped] = []
     subscription = graph.node.create_subscription(
-        WrenchStamped, "/emu/fingertip/micro_sensor/wrench", received.append, COUNTING_QOS
+        WrenchStamped, "/emu" + topics.absolute(topics.MICRO_SENSOR), received.append, COUNTING_QOS
     )
     link = tmp_path / "micro"
     ns = ["--ros-args", "-r", "__ns:=/emu"]

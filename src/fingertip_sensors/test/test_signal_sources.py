@@ -8,7 +8,10 @@ from pathlib import Path
 import pytest
 from fingertip_sensors.emulation.sources import ModelWrench, RecordedWrench
 
+from fingertip_model import topics
+
 OUTPUTS = ("force.x", "force.z", "torque.y")
+LOAD_CELL = topics.absolute(topics.LOAD_CELL)
 
 
 def _write_bag(path: Path, topic: str, samples: list[tuple[float, tuple[float, ...]]]) -> None:
@@ -39,8 +42,8 @@ def _write_bag(path: Path, topic: str, samples: list[tuple[float, tuple[float, .
 
 def test_bag_source_holds_each_value_and_loops(tmp_path: Path) -> None:
     samples = [(0.0, (-0.1, 1.0, -0.001)), (0.01, (-0.2, 1.1, -0.002)), (0.02, (-0.3, 1.2, -0.003))]
-    _write_bag(tmp_path / "bag", "/fingertip/load_cell/wrench", samples)
-    source = RecordedWrench(tmp_path / "bag", "/fingertip/load_cell/wrench", OUTPUTS)
+    _write_bag(tmp_path / "bag", LOAD_CELL, samples)
+    source = RecordedWrench(tmp_path / "bag", LOAD_CELL, OUTPUTS)
     # Stamps are relative to the first message; zero-order hold between them.
     assert source(0.0) == samples[0][1]
     assert source(0.005) == samples[0][1]
@@ -49,10 +52,7 @@ def test_bag_source_holds_each_value_and_loops(tmp_path: Path) -> None:
     assert source(0.0205) == samples[0][1]
     assert source(0.0301) == samples[1][1]
     # Outputs pick fields in the calibration's order.
-    assert RecordedWrench(tmp_path / "bag", "/fingertip/load_cell/wrench", ("torque.y", "force.x"))(0.0) == (
-        -0.001,
-        -0.1,
-    )
+    assert RecordedWrench(tmp_path / "bag", LOAD_CELL, ("torque.y", "force.x"))(0.0) == (-0.001, -0.1)
 
 
 def test_bag_source_names_a_missing_topic(tmp_path: Path) -> None:

@@ -3,8 +3,8 @@
 Run ``python -m fingertip_sensors.bags.generator --out bags`` (``--only NAME`` for one). Each bag
 is a rosbag2 directory (metadata version 9, MCAP, zstd chunks) holding the topics of
 docs/CONVENTIONS.md sampled from ``fingertip_model.simulate(scene, solver="event")`` through the
-sensor models of ``sensor_model``, and the model's true slip events on
-``/fingertip/ground_truth/slip_events``. A fixed seed per recording makes the output reproducible.
+sensor models of ``emulation.sensor_model``, and the model's true slip events on
+``topics.GROUND_TRUTH``. A fixed seed per recording makes the output reproducible.
 These recordings are synthetic: no real sensor produced them.
 """
 
@@ -27,12 +27,11 @@ from fingertip_sensors.emulation.sensor_model import ChannelModel, SamplingModel
 
 __all__ = ["RECORDINGS", "Recording", "generate"]
 
-FloatArray = Any  # numpy arrays from the model; kept loose because the model types them itself
-
-MICRO = "/fingertip/micro_sensor/wrench"
-LOAD_CELL = "/fingertip/load_cell/wrench"
-STAGE = "/fingertip/stage/position"
-TRUTH = "/fingertip/ground_truth/slip_events"
+# Bags record the names a node in the root namespace publishes on.
+MICRO = topics.absolute(topics.MICRO_SENSOR)
+LOAD_CELL = topics.absolute(topics.LOAD_CELL)
+STAGE = topics.absolute(topics.STAGE)
+TRUTH = topics.absolute(topics.GROUND_TRUTH)
 START_NS = 1_700_000_000_000_000_000  # bag time of t = 0 (an arbitrary fixed epoch, for reproducibility)
 KIND_END, KIND_CENTRE, KIND_GROSS = 0, 1, 2  # SlipEvent.KIND_*
 

@@ -35,14 +35,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from fingertip_model import topics
 from fingertip_sensors.device.calibration import load_calibration, shipped_calibration
 from fingertip_sensors.device.codec import make_encoder
 from fingertip_sensors.emulation.emulator import Emulator, Faults, PtyLink, SentFrame
 from fingertip_sensors.emulation.sources import IndexedRamp
 
 _SENSORS = {
-    "pd3": ("pd3_driver", "/fingertip/load_cell/wrench", "pd3.yaml", "dle"),
-    "micro_sensor": ("micro_sensor_driver", "/fingertip/micro_sensor/wrench", "micro_sensor.yaml", "hexline"),
+    "pd3": ("pd3_driver", topics.absolute(topics.LOAD_CELL), "pd3.yaml", "dle"),
+    "micro_sensor": (
+        "micro_sensor_driver", topics.absolute(topics.MICRO_SENSOR), "micro_sensor.yaml", "hexline"
+    ),
 }
 _MODULUS = 20000
 
@@ -113,9 +116,9 @@ class _Probe:
 def _probe(topic: str, reliable: bool = True) -> Iterator[_Probe]:
     import rclpy  # noqa: PLC0415  # the rest of the module is importable without ROS
     from diagnostic_msgs.msg import DiagnosticArray  # noqa: PLC0415
+    from fingertip_model.ros import qos  # noqa: PLC0415
     from geometry_msgs.msg import WrenchStamped  # noqa: PLC0415
     from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
-    from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: PLC0415
 
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -130,12 +133,12 @@ def _probe(topic: str, reliable: bool = True) -> Iterator[_Probe]:
         for status in msg.status:
             probe.diagnostics[status.name.split(":")[0]] = {kv.key: kv.value for kv in status.values}
 
-    # Reliable (the default) makes the driver's reliable writer run its full protocol (heartbeats,
-    # acknowledgements); best effort is what consumers are told to use (sensor-data QoS).
-    reliability = ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
-    qos = QoSProfile(depth=5000, reliability=reliability)
-    node.create_subscription(WrenchStamped, topic, on_wrench, qos)
-    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 50)
+    # Reliable makes the driver's reliable writer run its full protocol (heartbeats,
+    # acknowledgements); best effort is what consumers are told to use (sensor-data QoS). Deep
+    # either way, so that a late callback of this process is not what loses a message.
+    choice = topics.QosChoice("reliable" if reliable else "best_effort", 5000)
+    node.create_subscription(WrenchStamped, topic, on_wrench, qos.profile(choice))
+    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, 50)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     thread = threading.Thread(target=executor.spin, daemon=True)
@@ -321,8 +324,8 @@ def main(argv: list[str] | None = None) -> None:
         "--subscriber-qos",
         choices=("reliable", "sensor_data"),
         default="sensor_data",
-        help="the benchmark's subscription: sensor_data (default: best effort, keep last 5, how the "
-        "issue and REP 2003 have consumers subscribe to a reliable sensor publisher) or reliable "
+        help="the benchmark's subscription, keeping the last 5000 either way: sensor_data (default: "
+        "best effort, how REP 2003 has consumers subscribe to a reliable sensor publisher) or reliable "
         "(the driver's writer then also exchanges heartbeats and acknowledgements)",
     )
     options = parser.parse_args(argv)
