@@ -2,10 +2,11 @@
 
 Run ``python -m fingertip_sensors.bags.generator --out bags`` (``--only NAME`` for one). Each bag
 is a rosbag2 directory (metadata version 9, MCAP, zstd chunks) holding the topics of
-docs/CONVENTIONS.md sampled from ``fingertip_model.simulate(scene, solver="event")`` through the
-sensor models of ``emulation.sensor_model``, and the model's true slip events on
-``topics.GROUND_TRUTH``. A fixed seed per recording makes the output reproducible.
-These recordings are synthetic: no real sensor produced them.
+docs/CONVENTIONS.md: what each sensor reads (``fingertip_model.observation``, the mapping the
+emulator's model source uses too) during ``fingertip_model.simulate(scene, solver="event")``,
+passed through the sensor models of ``emulation.sensor_model``, the stage position, and the
+model's true slip events (``topics.GROUND_TRUTH``). A fixed seed per recording makes the output
+reproducible. These recordings are synthetic: no real sensor produced them.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from fingertip_model.observation import readings_from_result
 
 from fingertip_model import topics
 from fingertip_sensors.bags.qos import rosbags_qos
@@ -25,7 +27,7 @@ from fingertip_sensors.bags.typestore import interface_dirs, make_typestore, mes
 from fingertip_sensors.bags.writer import McapBagWriter
 from fingertip_sensors.emulation.sensor_model import ChannelModel, SamplingModel, sample_times
 
-__all__ = ["RECORDINGS", "Recording", "generate"]
+__all__ = ["RECORDINGS", "Recording", "Sensors", "generate"]
 
 # Bags record the names a node in the root namespace publishes on.
 MICRO = topics.absolute(topics.MICRO_SENSOR)
@@ -124,27 +126,22 @@ def generate(
     if path.exists():
         shutil.rmtree(path)
     records: list[tuple[int, str, bytes]] = []
-    chain = result.chain
-    centre = chain.centre
 
     t = sample_times(s.micro_clock, 0.0, scene.duration, rng)
-    r = result.sample(t)
-    shear = r.centre_shear
-    fx = s.micro_shear.apply(t, shear, rng)
-    fz = s.micro_normal.apply(t, r.centre_normal, rng)
-    # The bending moment at the centre cantilever's base: its shear times its length.
-    my = s.micro_moment.apply(t, shear * chain.length[centre], rng)
+    micro, _ = readings_from_result(result.sample(t))
+    fx = s.micro_shear.apply(t, micro.force_x, rng)
+    fz = s.micro_normal.apply(t, micro.force_z, rng)
+    my = s.micro_moment.apply(t, micro.torque_y, rng)
     records += [
         (_ns(ti), MICRO, _wrench(store, ti, "micro_sensor", fx=a, fz=b, my=c))
         for ti, a, b, c in zip(t, fx, fz, my, strict=True)
     ]
 
     t = sample_times(s.load_clock, 0.0, scene.duration, rng)
-    r = result.sample(t)
-    # Force on the fingertip from the surface along +x: friction resists the +x drag, so it reads negative.
-    fx = s.load_friction.apply(t, -r.total_friction, rng)
-    fz = s.load_normal.apply(t, np.full(t.shape, float(np.sum(chain.normal_force))), rng)
-    my = s.load_moment.apply(t, -r.friction_moment, rng)
+    _, load = readings_from_result(result.sample(t))
+    fx = s.load_friction.apply(t, load.force_x, rng)
+    fz = s.load_normal.apply(t, load.force_z, rng)
+    my = s.load_moment.apply(t, load.torque_y, rng)
     records += [
         (_ns(ti), LOAD_CELL, _wrench(store, ti, "load_cell", fx=a, fz=b, my=c))
         for ti, a, b, c in zip(t, fx, fz, my, strict=True)

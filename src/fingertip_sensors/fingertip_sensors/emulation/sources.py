@@ -120,13 +120,12 @@ class ModelWrench:
     """What a sensor would read during ``fingertip_model``'s simulation of a scene, looping over its run.
 
     The scene (``load_scene``: a shipped name such as ``"paper"`` or a YAML path) is simulated once
-    with ``solver`` and sampled exactly on the ``rate_hz`` grid. The micro sensor (``centre=True``)
-    sees the centre cantilever's base reaction: shear ``centre_shear``, normal ``centre_normal``,
-    and the moment of the shear about its base, ``centre_shear`` x the cantilever's length. The
-    load cell sees the totals: ``total_friction``, the sum of ``normal_force`` and
-    ``friction_moment``. Signs follow docs/CONVENTIONS.md: the model's friction resists the +x drag
-    (positive); the sensor reports the reaction as the fingertip feels it, so shear, friction and
-    moment read negative, normal forces positive. Each loop restarts the run (a step back to t = 0).
+    with ``solver`` and sampled exactly on the ``rate_hz`` grid. What the sensor reads is
+    ``fingertip_model.observation``'s mapping, the one the bundled bags are generated with: the
+    micro sensor (``centre=True``) reads the centre cantilever's base reaction, the load cell the
+    totals, both as the force on the fingertip (docs/CONVENTIONS.md), so a +x drag reads negative
+    on force.x and torque.y, and the normal force positive. Each loop restarts the run (a step back
+    to t = 0).
     """
 
     def __init__(
@@ -139,32 +138,20 @@ class ModelWrench:
         solver: str = "event",
     ) -> None:
         import numpy as np  # noqa: PLC0415  # only the model source needs numpy and the model
-        from fingertip_model.scene import load_scene  # noqa: PLC0415
+        from fingertip_model.observation import readings_from_result  # noqa: PLC0415
 
         from fingertip_model import simulate  # noqa: PLC0415
 
         if not rate_hz > 0:
             raise ValueError(f"rate_hz={rate_hz} must be positive")
-        result = simulate(load_scene(scene), solver=solver)
+        result = simulate(scene, solver=solver)
         duration = float(result.time[-1])
         if not duration > 0:
             raise ValueError(f"scene {scene}: the simulated run is {duration} s long; it must be positive")
         times = np.arange(0.0, duration, 1.0 / rate_hz)
-        run = result.sample(times)
-        if centre:
-            shear = -run.centre_shear
-            channels = {
-                "force.x": shear,
-                "force.z": run.centre_normal,
-                "torque.y": shear * float(run.chain.length[run.chain.centre]),
-            }
-        else:
-            total_normal = float(np.sum(run.normal_force))
-            channels = {
-                "force.x": -run.total_friction,
-                "force.z": np.full(times.shape, total_normal),
-                "torque.y": -run.friction_moment,
-            }
+        micro, load = readings_from_result(result.sample(times))
+        reading = micro if centre else load
+        channels = {"force.x": reading.force_x, "force.z": reading.force_z, "torque.y": reading.torque_y}
         missing = [name for name in outputs if name not in channels]
         if missing:
             raise ValueError(f"the model gives {sorted(channels)}; the calibration also wants {missing}")
