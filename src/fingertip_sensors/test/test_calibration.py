@@ -83,7 +83,11 @@ def test_saturation_by_rated_range_and_by_adc_clipping() -> None:
     cal = calibration_from_dict(_doc(rated=[1.0, 100.0]))
     assert not cal.saturated([11, 0], cal.to_si([11, 0]))
     assert cal.saturated([20, 0], cal.to_si([20, 0]))  # 5 N > 1 N rated
-    assert cal.saturated([10, 1000], cal.to_si([10, 1000]))  # A/D clipped
+    # Clipping alone: rated far above what the A/D range can read.
+    wide = calibration_from_dict(_doc(rated=[1e6, 1e6]))
+    assert not wide.saturated([999, -999], wide.to_si([999, -999]))
+    assert wide.saturated([10, 1000], wide.to_si([10, 1000]))  # the top code
+    assert wide.saturated([-1000, 0], wide.to_si([-1000, 0]))  # the bottom code
 
 
 @pytest.mark.parametrize(

@@ -172,9 +172,14 @@ def test_unplug_and_replug_recovers_and_reanchors(rig_factory: Callable[..., Rig
     unplugged = sum(not rig.emulator.emit().delivered for _ in range(30))  # the device keeps counting
     rig.link.plug()
     wait_for(lambda: rig.driver.stats().connects >= 2, "the driver to reopen the port")
+    before_prime = len(rig.samples)
     rig.prime()
     first_after = rig.samples[-1].sequence
-    assert rig.samples[-1].stamp_ns > rig.samples[-2].stamp_ns
+    # Re-anchored: the first sample after the reopen is stamped with its arrival, not with the
+    # counter time carried on from before the outage.
+    reopened = rig.samples[before_prime]
+    assert reopened.stamp_ns == reopened.receive_ns
+    assert reopened.stamp_ns > rig.samples[before_prime - 1].stamp_ns
     start = len(rig.samples)
     sent = rig.send(100)
     assert [s.sequence for s in rig.samples[start:]] == [f.sequence for f in sent]
@@ -236,8 +241,16 @@ def test_missing_port_is_reported_and_retried(tmp_path: Path) -> None:
         on_state=lambda state, reason: errors.append(reason),
     )
     driver.start()
-    wait_for(lambda: driver.stats().state is LinkState.DISCONNECTED, "the open failure")
-    driver.stop()
-    assert "nothing" in errors[0]
+    link = PtyLink(tmp_path / "nothing")
+    try:
+        wait_for(lambda: driver.stats().state is LinkState.DISCONNECTED, "the open failure")
+        assert "nothing" in errors[0]
+        # Retried until the device appears: plugged in later, it is opened without a restart.
+        link.plug()
+        wait_for(lambda: driver.stats().state is LinkState.CONNECTED, "the driver to open the late port")
+        assert driver.stats().connects == 1
+    finally:
+        driver.stop()
+        link.unplug()
     with pytest.raises(TransportError, match="not open"):
         SerialTransport("/dev/null", 9600, 0.1).read()
