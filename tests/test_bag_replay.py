@@ -1,4 +1,4 @@
-"""bag_replay in its own process, a raw subscriber (bag_probe) in another: byte-for-byte replay.
+"""bag_replay in its own process, a raw subscriber (benchmark.probe) in another: byte-for-byte replay.
 
 Assertions are on content, order and exit status, never on timing.
 """
@@ -131,7 +131,7 @@ def test_bundled_bag_replays_byte_for_byte(bag: Path, tmp_path: Path) -> None:
     with open_bag(bag) as b:
         recorded = [(m.topic, m.data) for m in b.messages()]
     # Rate 2, not the benchmark's 20: this asserts the bytes, and a CI host busy with other
-    # tests must not turn a slow probe into a loss (speed is measured by bag_benchmark).
+    # tests must not turn a slow probe into a loss (speed is measured by benchmark.replay).
     received, _ = replay_into_probe(bag, tmp_path, types, len(recorded), "-p", "rate:=2.0")
     for topic in types:
         assert [d for t, _, d in received if t == topic] == [d for t, d in recorded if t == topic]

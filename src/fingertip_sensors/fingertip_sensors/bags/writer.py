@@ -6,7 +6,7 @@ appended), channels carrying ``offered_qos_profiles`` and ``topic_type_hash`` me
 ``rosbag2`` metadata record, and ``metadata.yaml`` beside it on close. ``flush()`` closes the
 current chunk and hands everything to the operating system, so a process killed hard loses only
 what came after the last flush; such a file has no footer and no ``metadata.yaml`` and is read back
-by ``bag_io.open_bag`` (salvage) or repaired with ``ros2 bag reindex`` / ``mcap recover``.
+by ``bags.reader.open_bag`` (salvage) or repaired with ``ros2 bag reindex`` / ``mcap recover``.
 """
 
 from __future__ import annotations
