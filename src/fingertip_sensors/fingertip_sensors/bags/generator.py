@@ -127,25 +127,19 @@ def generate(
         shutil.rmtree(path)
     records: list[tuple[int, str, bytes]] = []
 
-    t = sample_times(s.micro_clock, 0.0, scene.duration, rng)
-    micro, _ = readings_from_result(result.sample(t))
-    fx = s.micro_shear.apply(t, micro.force_x, rng)
-    fz = s.micro_normal.apply(t, micro.force_z, rng)
-    my = s.micro_moment.apply(t, micro.torque_y, rng)
-    records += [
-        (_ns(ti), MICRO, _wrench(store, ti, "micro_sensor", fx=a, fz=b, my=c))
-        for ti, a, b, c in zip(t, fx, fz, my, strict=True)
-    ]
-
-    t = sample_times(s.load_clock, 0.0, scene.duration, rng)
-    _, load = readings_from_result(result.sample(t))
-    fx = s.load_friction.apply(t, load.force_x, rng)
-    fz = s.load_normal.apply(t, load.force_z, rng)
-    my = s.load_moment.apply(t, load.torque_y, rng)
-    records += [
-        (_ns(ti), LOAD_CELL, _wrench(store, ti, "load_cell", fx=a, fz=b, my=c))
-        for ti, a, b, c in zip(t, fx, fz, my, strict=True)
-    ]
+    sensors = (  # topic, frame, its sampling, its three axes' models, which reading it takes
+        (MICRO, "micro_sensor", s.micro_clock, (s.micro_shear, s.micro_normal, s.micro_moment), 0),
+        (LOAD_CELL, "load_cell", s.load_clock, (s.load_friction, s.load_normal, s.load_moment), 1),
+    )
+    for topic, frame, clock, axes, which in sensors:
+        t = sample_times(clock, 0.0, scene.duration, rng)
+        reading = readings_from_result(result.sample(t))[which]
+        true = (reading.force_x, reading.force_z, reading.torque_y)
+        fx, fz, my = (model.apply(t, value, rng) for model, value in zip(axes, true, strict=True))
+        records += [
+            (_ns(ti), topic, _wrench(store, ti, frame, fx=a, fz=b, my=c))
+            for ti, a, b, c in zip(t, fx, fz, my, strict=True)
+        ]
 
     t = sample_times(s.stage_clock, 0.0, scene.duration, rng)
     r = result.sample(t)
