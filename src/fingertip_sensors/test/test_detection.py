@@ -177,3 +177,27 @@ def test_fingertip_detect_writes_the_line_format(tmp_path: Path) -> None:
         detect_main([str(ROOT / "bags/paper"), "--fingertip", str(tmp_path / "none.yaml"), "--out", str(out)])
         == 2
     )
+
+
+def test_warnings_do_not_depend_on_how_the_topics_interleave() -> None:
+    trial = by_name("two_strokes_reversal")
+    samples = _samples(simulate_trial(trial))
+    tip = fingertip_from_mapping(trial.believed_fingertip())
+    reference, _ = detect_samples(samples, tip)
+    # Each topic keeps its order; across topics a sample may arrive up to 60 ms late.
+    rng = np.random.default_rng(4)
+    arrival = [s.stamp + rng.uniform(0.0, 0.06) for s in samples]
+    by_topic: dict[str, list[float]] = {}
+    for s, a in zip(samples, arrival, strict=True):
+        by_topic.setdefault(s.role, []).append(a)
+    for times in by_topic.values():  # monotone arrival within a topic
+        times[:] = np.maximum.accumulate(times)
+    cursor = dict.fromkeys(by_topic, 0)
+    keyed = []
+    for s in samples:
+        keyed.append((by_topic[s.role][cursor[s.role]], s))
+        cursor[s.role] += 1
+    shuffled = [s for _, s in sorted(keyed, key=lambda k: k[0])]
+    assert shuffled != samples
+    warnings, _ = detect_samples(shuffled, tip)
+    assert [(w.kind, w.source, w.stamp) for w in warnings] == [(w.kind, w.source, w.stamp) for w in reference]

@@ -12,10 +12,15 @@ from pathlib import Path
 from typing import Any
 
 from fingertip_model import topics
-from fingertip_sensors.bag_io import open_bag
-from fingertip_sensors.bag_sample import SENSOR_QOS
-from fingertip_sensors.bag_types import interface_dirs, make_typestore, message_definition, register_bag_types
-from fingertip_sensors.bag_writer import McapBagWriter
+from fingertip_sensors.bags.qos import rosbags_qos
+from fingertip_sensors.bags.reader import open_bag
+from fingertip_sensors.bags.typestore import (
+    interface_dirs,
+    make_typestore,
+    message_definition,
+    register_bag_types,
+)
+from fingertip_sensors.bags.writer import McapBagWriter
 
 __all__ = ["BagSample", "read_bag", "write_streams"]
 
@@ -146,6 +151,8 @@ def write_streams(path: Path, streams: Any) -> None:
             (topics.GROUND_TRUTH, "fingertip_msgs/msg/SlipEvent"),
         ):
             msgdef, digest = message_definition(store, msgtype)
-            writer.add_topic(topics.absolute(name), msgtype, msgdef, digest, [SENSOR_QOS])
+            writer.add_topic(
+                topics.absolute(name), msgtype, msgdef, digest, [rosbags_qos(topics.SENSOR_PUBLISHER)]
+            )
         for t, topic, data in records:
             writer.write(topic, START_NS + round(float(t) * 1e9), data)

@@ -22,6 +22,7 @@ counted and never raises a warning.
 
 from __future__ import annotations
 
+import heapq
 import math
 from collections import deque
 from collections.abc import Iterable
@@ -121,7 +122,11 @@ class SlipDetector:
         self._fz = FzMinimum(k=cfg.fz_k)
         self._model = ModelCue(fingertip, zone_fraction=cfg.zone_fraction) if "model" in cfg.cues else None
         self.counters: dict[str, int] = {}
-        self._stage: deque[tuple[float, float]] = deque(maxlen=8)
+        # Enough stage history to place a force sample that arrives late (0.64 s at 100 Hz).
+        self._stage: deque[tuple[float, float]] = deque(maxlen=64)
+        # Force samples newer than the newest stage sample wait for it (see _force).
+        self._pending: list[tuple[float, int, str, float, float]] = []
+        self._seq = 0
         self._stage_last = -math.inf
         self._depth = math.nan
         self._moving = False
@@ -209,7 +214,14 @@ class SlipDetector:
         for (ta, sa), (tb, sb) in zip(list(st)[-2::-1], list(st)[::-1], strict=False):
             if ta <= stamp <= tb:
                 return sa + (sb - sa) * (stamp - ta) / (tb - ta)
-        return st[0][1]
+        return math.nan  # older than the history kept
+
+    def _stage_stale(self, stamp: float) -> bool:
+        st = self._stage
+        if len(st) < 2:
+            return True
+        period = st[-1][0] - st[-2][0]
+        return stamp - st[-1][0] > 2.5 * max(period, 1e-3)
 
     def velocity(self) -> float:
         st = self._stage
@@ -237,6 +249,8 @@ class SlipDetector:
         ):
             self._new_contact(depth, stamp, position)
         self._stage.append((stamp, position))
+        # Force samples up to this stamp belong to the motion as it was until now.
+        out += self._flush(stamp)
         if self._model is not None and depth > 0:
             self._model.stage(stamp, position)
         v = self.velocity()
@@ -286,6 +300,43 @@ class SlipDetector:
         if not self._fresh("micro", stamp, ch.last_stamp, (fx, fz)):
             return []
         ch.last_stamp = stamp
+        return self._force("micro", stamp, fx, fz)
+
+    def load(self, stamp: float, fx: float, fz: float, my: float = 0.0) -> list[DetectorWarning]:
+        ch = self._load
+        if not self._fresh("load", stamp, ch.last_stamp, (fx, fz)):
+            return []
+        ch.last_stamp = stamp
+        return self._force("load", stamp, fx, fz)
+
+    def _force(self, role: str, stamp: float, fx: float, fz: float) -> list[DetectorWarning]:
+        """Process a force sample once the stage covers its stamp, so that its travel is always
+        interpolated, never guessed: the result then does not depend on how the topics
+        interleave on arrival (the node and ``fingertip-detect`` agree). A sample waits at most
+        for the next stage sample; with the stage silent it is taken as it is."""
+        if self._stage and stamp <= self._stage[-1][0]:
+            return self._flush(stamp) + self._process(role, stamp, fx, fz)
+        heapq.heappush(self._pending, (stamp, self._seq, role, fx, fz))
+        self._seq += 1
+        if self._stage and stamp - self._stage[-1][0] > self.config.stale_after:
+            return self._flush(math.inf)
+        return []
+
+    def _flush(self, until: float) -> list[DetectorWarning]:
+        out: list[DetectorWarning] = []
+        pending = self._pending
+        while pending and pending[0][0] <= until:
+            stamp, _, role, fx, fz = heapq.heappop(pending)
+            out += self._process(role, stamp, fx, fz)
+        return out
+
+    def _process(self, role: str, stamp: float, fx: float, fz: float) -> list[DetectorWarning]:
+        if role == "micro":
+            return self._process_micro(stamp, fx, fz)
+        return self._process_load(stamp, fx, fz)
+
+    def _process_micro(self, stamp: float, fx: float, fz: float) -> list[DetectorWarning]:
+        ch = self._micro
         out: list[DetectorWarning] = []
         if "fz_minimum" in self.config.cues and self._moving:
             hit = self._fz.update(stamp, fz, self._moving)
@@ -303,11 +354,8 @@ class SlipDetector:
             out += self._tangential(ch, stamp, fx)
         return out
 
-    def load(self, stamp: float, fx: float, fz: float, my: float = 0.0) -> list[DetectorWarning]:
+    def _process_load(self, stamp: float, fx: float, fz: float) -> list[DetectorWarning]:
         ch = self._load
-        if not self._fresh("load", stamp, ch.last_stamp, (fx, fz)):
-            return []
-        ch.last_stamp = stamp
         self._load_normal = fz
         out: list[DetectorWarning] = []
         if "load_stiffness" in self.config.cues:
@@ -345,6 +393,11 @@ class SlipDetector:
             return []
         s = self._travel(stamp)
         if math.isnan(s):
+            return []
+        if self._stage_stale(stamp):
+            # Without a recent stage sample the travel is a guess; a guess fed into the line fit
+            # would bend it, so the sample is left out of the test (and counted).
+            self._count(f"{ch.name}_without_stage")
             return []
         travel = self._direction * (s - self._stroke_s0)
         load = ch.sign * self._direction * (ch.ref - fx)

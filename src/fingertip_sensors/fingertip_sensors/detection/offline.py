@@ -16,7 +16,7 @@ import sys
 from collections.abc import Iterable
 from pathlib import Path
 
-from fingertip_sensors.bag_io import BagError
+from fingertip_sensors.bags.reader import BagError
 from fingertip_sensors.detection.bag_streams import BagSample, read_bag
 from fingertip_sensors.detection.core import DetectorConfig, DetectorWarning, SlipDetector
 from fingertip_sensors.detection.fingertip import Fingertip, FingertipError, load_fingertip

@@ -30,7 +30,7 @@ from fingertip_model.chain import contact_half_width
 from fingertip_model.scene import Scene, load_scene
 
 from fingertip_model import observation
-from fingertip_sensors.sensor_model import ChannelModel, SampleClock, sample_times
+from fingertip_sensors.emulation.sensor_model import ChannelModel, SamplingModel, sample_times
 
 __all__ = ["TRIALS", "Streams", "Stroke", "Trial", "simulate_trial", "write_bag", "zone_indices"]
 
@@ -176,8 +176,8 @@ def simulate_trial(trial: Trial) -> Streams:
     nz = trial.noise
     k, kd = nz.scale, nz.drift_scale
 
-    def clock() -> SampleClock:
-        return SampleClock(
+    def clock() -> SamplingModel:
+        return SamplingModel(
             1000.0,
             jitter_std=20e-6,
             drop_probability=nz.drop_probability,
@@ -205,7 +205,7 @@ def simulate_trial(trial: Trial) -> Streams:
         ChannelModel(2e-3 * k, 1e-3, 10.0, 0.0, 5e-4 * kd).apply(t, load.force_z, rng),
         ChannelModel(2e-5 * k, 1e-5, 0.1).apply(t, load.torque_y, rng),
     ]
-    ts = sample_times(SampleClock(100.0), 0.0, scene.duration, rng)
+    ts = sample_times(SamplingModel(100.0), 0.0, scene.duration, rng)
     stage = np.column_stack([ts, result.sample(ts).base_position, np.full(ts.shape, scene.depth)])
     strokes = _strokes(result, zone)
     events: list[tuple[float, int, int]] = []

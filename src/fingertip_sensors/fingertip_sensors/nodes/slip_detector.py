@@ -3,15 +3,13 @@
 Wires ``fingertip_sensors.detection.SlipDetector`` to ROS: the micro sensor, the load cell and
 the stage in (sensor-data QoS), ``fingertip/slip_warning`` (``fingertip_msgs/SlipWarning``) out,
 a latched ``fingertip/slip_state`` (``diagnostic_msgs/DiagnosticStatus``: the current
-assessment as key/values) and ``/diagnostics``. Samples are handed to the core in stamp order
-through a short reorder window, so that the node fed by ``bag_replay`` raises the warnings
-``fingertip-detect`` raises offline on the same bag.
+assessment as key/values) and ``/diagnostics``. The core places every force sample on the
+stage's motion by interpolation, whatever order the topics arrive in, so the node fed by
+``bag_replay`` raises the warnings ``fingertip-detect`` raises offline on the same bag.
 """
 
 from __future__ import annotations
 
-import heapq
-import itertools
 import math
 import sys
 from typing import Any
@@ -30,7 +28,7 @@ from fingertip_msgs.msg import SlipWarning
 from fingertip_sensors.detection.core import CUES, DetectorConfig, DetectorWarning, SlipDetector
 from fingertip_sensors.detection.fingertip import FingertipError, load_fingertip
 
-# Sensor-data QoS (best effort) deep enough for a burst of two 1 kHz streams.
+# Sensor-data QoS (best effort) deep enough for a second of two 1 kHz streams arriving in a burst.
 _SENSOR_QOS = QoSProfile(
     depth=200, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST
 )
@@ -62,13 +60,6 @@ _SPECS = [
     ParameterSpec(
         "stale_after", 0.25, "a sensor this far behind the newest stamp is silent [s]", low=0.001, high=60.0
     ),
-    ParameterSpec(
-        "reorder_window",
-        0.001,
-        "samples wait this long in data time to be taken in stamp order [s]",
-        low=0.0,
-        high=0.1,
-    ),
     ParameterSpec("use_micro_sensor", True, "subscribe to the micro sensor [-]"),
     ParameterSpec("use_load_cell", True, "subscribe to the load cell [-]"),
     ParameterSpec(
@@ -98,10 +89,6 @@ class SlipDetectorNode(Node):
         except (FingertipError, ValueError) as error:
             raise StartupError(str(error)) from error
         self.core = SlipDetector(fingertip, config)
-        self._heap: list[tuple[float, int, str, tuple[float, ...]]] = []
-        self._order = itertools.count()
-        self._newest = -math.inf
-        self._window = float(p["reorder_window"])
         self._warnings = 0
         self._pub = self.create_publisher(SlipWarning, topics.SLIP_WARNING, EVENTS)
         self._state = self.create_publisher(DiagnosticStatus, topics.SLIP_STATE, LATCHED)
@@ -139,20 +126,12 @@ class SlipDetectorNode(Node):
         self._push("stage", self._stamp(msg), (msg.point.x, msg.point.z))
 
     def _push(self, role: str, stamp: float, values: tuple[float, ...]) -> None:
-        heapq.heappush(self._heap, (stamp, next(self._order), role, values))
-        if math.isfinite(stamp):
-            self._newest = max(self._newest, stamp)
-        out: list[DetectorWarning] = []
-        while self._heap and (
-            not math.isfinite(self._heap[0][0]) or self._heap[0][0] <= self._newest - self._window
-        ):
-            stamp0, _, role0, v = heapq.heappop(self._heap)
-            if role0 == "stage":
-                out += self.core.stage(stamp0, *v)
-            elif role0 == "micro":
-                out += self.core.micro(stamp0, *v)
-            else:
-                out += self.core.load(stamp0, *v)
+        if role == "stage":
+            out = self.core.stage(stamp, *values)
+        elif role == "micro":
+            out = self.core.micro(stamp, *values)
+        else:
+            out = self.core.load(stamp, *values)
         for warning in out:
             self._publish(warning)
 

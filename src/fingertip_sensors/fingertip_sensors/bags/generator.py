@@ -1,11 +1,12 @@
 """Generate the bundled synthetic bags from the model core plus explicit sensor models.
 
-Run ``python -m fingertip_sensors.bag_generator --out bags`` (``--only NAME`` for one). Each bag
+Run ``python -m fingertip_sensors.bags.generator --out bags`` (``--only NAME`` for one). Each bag
 is a rosbag2 directory (metadata version 9, MCAP, zstd chunks) holding the topics of
-docs/CONVENTIONS.md sampled from ``fingertip_model.simulate(scene, solver="event")`` through the
-sensor models of ``sensor_model``, and the model's true slip events on
-``/fingertip/ground_truth/slip_events``. A fixed seed per recording makes the output reproducible.
-These recordings are synthetic: no real sensor produced them.
+docs/CONVENTIONS.md: what each sensor reads (``fingertip_model.observation``, the mapping the
+emulator's model source uses too) during ``fingertip_model.simulate(scene, solver="event")``,
+passed through the sensor models of ``emulation.sensor_model``, the stage position, and the
+model's true slip events (``topics.GROUND_TRUTH``). A fixed seed per recording makes the output
+reproducible. These recordings are synthetic: no real sensor produced them.
 """
 
 from __future__ import annotations
@@ -18,48 +19,49 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from fingertip_model.observation import readings_from_result
 
-from .bag_sample import SENSOR_QOS
-from .bag_types import interface_dirs, make_typestore, message_definition
-from .bag_writer import McapBagWriter
-from .sensor_model import ChannelModel, SampleClock, sample_times
+from fingertip_model import topics
+from fingertip_sensors.bags.qos import rosbags_qos
+from fingertip_sensors.bags.typestore import interface_dirs, make_typestore, message_definition
+from fingertip_sensors.bags.writer import McapBagWriter
+from fingertip_sensors.emulation.sensor_model import ChannelModel, SamplingModel, sample_times
 
-__all__ = ["RECORDINGS", "Recording", "generate"]
+__all__ = ["RECORDINGS", "Recording", "Sensors", "generate"]
 
-FloatArray = Any  # numpy arrays from the model; kept loose because the model types them itself
-
-MICRO = "/fingertip/micro_sensor/wrench"
-LOAD_CELL = "/fingertip/load_cell/wrench"
-STAGE = "/fingertip/stage/position"
-TRUTH = "/fingertip/ground_truth/slip_events"
+# Bags record the names a node in the root namespace publishes on.
+MICRO = topics.absolute(topics.MICRO_SENSOR)
+LOAD_CELL = topics.absolute(topics.LOAD_CELL)
+STAGE = topics.absolute(topics.STAGE)
+TRUTH = topics.absolute(topics.GROUND_TRUTH)
 START_NS = 1_700_000_000_000_000_000  # bag time of t = 0 (an arbitrary fixed epoch, for reproducibility)
 KIND_END, KIND_CENTRE, KIND_GROSS = 0, 1, 2  # SlipEvent.KIND_*
 
 
-_DEFAULT_MICRO_CLOCK = SampleClock(1000.0, jitter_std=20e-6)
+_DEFAULT_MICRO_CLOCK = SamplingModel(1000.0, jitter_std=20e-6)
 _DEFAULT_MICRO_SHEAR = ChannelModel(noise_std=5e-5, quantum=2e-5, full_scale=0.05, drift_std=1e-5)
 _DEFAULT_MICRO_NORMAL = ChannelModel(noise_std=1e-4, quantum=5e-5, full_scale=0.5, drift_std=2e-5)
 _DEFAULT_MICRO_MOMENT = ChannelModel(noise_std=5e-7, quantum=2e-7, full_scale=5e-4)
-_DEFAULT_LOAD_CLOCK = SampleClock(1000.0, jitter_std=10e-6)
+_DEFAULT_LOAD_CLOCK = SamplingModel(1000.0, jitter_std=10e-6)
 _DEFAULT_LOAD_FRICTION = ChannelModel(noise_std=2e-3, quantum=1e-3, full_scale=10.0, drift_std=5e-4)
 _DEFAULT_LOAD_NORMAL = ChannelModel(noise_std=2e-3, quantum=1e-3, full_scale=10.0, drift_std=5e-4)
 _DEFAULT_LOAD_MOMENT = ChannelModel(noise_std=2e-5, quantum=1e-5, full_scale=0.1)
-_DEFAULT_STAGE_CLOCK = SampleClock(100.0)
+_DEFAULT_STAGE_CLOCK = SamplingModel(100.0)
 
 
 @dataclass(frozen=True)
 class Sensors:
     """The sensor models of one recording."""
 
-    micro_clock: SampleClock = _DEFAULT_MICRO_CLOCK
+    micro_clock: SamplingModel = _DEFAULT_MICRO_CLOCK
     micro_shear: ChannelModel = _DEFAULT_MICRO_SHEAR
     micro_normal: ChannelModel = _DEFAULT_MICRO_NORMAL
     micro_moment: ChannelModel = _DEFAULT_MICRO_MOMENT
-    load_clock: SampleClock = _DEFAULT_LOAD_CLOCK
+    load_clock: SamplingModel = _DEFAULT_LOAD_CLOCK
     load_friction: ChannelModel = _DEFAULT_LOAD_FRICTION
     load_normal: ChannelModel = _DEFAULT_LOAD_NORMAL
     load_moment: ChannelModel = _DEFAULT_LOAD_MOMENT
-    stage_clock: SampleClock = _DEFAULT_STAGE_CLOCK
+    stage_clock: SamplingModel = _DEFAULT_STAGE_CLOCK
 
 
 @dataclass(frozen=True)
@@ -74,12 +76,12 @@ class Recording:
 
 
 _FAULTY = Sensors(
-    micro_clock=SampleClock(
+    micro_clock=SamplingModel(
         1000.0, jitter_std=50e-6, drop_probability=0.02, burst_rate_hz=1.0, burst_length_s=0.05
     ),
     # A shear axis set to a too-small range: it saturates before the centre slips.
     micro_shear=ChannelModel(noise_std=5e-5, quantum=2e-5, full_scale=0.005, drift_std=1e-5),
-    load_clock=SampleClock(
+    load_clock=SamplingModel(
         1000.0, jitter_std=10e-6, drop_probability=0.01, burst_rate_hz=0.5, burst_length_s=0.1
     ),
 )
@@ -124,31 +126,20 @@ def generate(
     if path.exists():
         shutil.rmtree(path)
     records: list[tuple[int, str, bytes]] = []
-    chain = result.chain
-    centre = chain.centre
 
-    t = sample_times(s.micro_clock, 0.0, scene.duration, rng)
-    r = result.sample(t)
-    shear = r.centre_shear
-    fx = s.micro_shear.apply(t, shear, rng)
-    fz = s.micro_normal.apply(t, r.centre_normal, rng)
-    # The bending moment at the centre cantilever's base: its shear times its length.
-    my = s.micro_moment.apply(t, shear * chain.length[centre], rng)
-    records += [
-        (_ns(ti), MICRO, _wrench(store, ti, "micro_sensor", fx=a, fz=b, my=c))
-        for ti, a, b, c in zip(t, fx, fz, my, strict=True)
-    ]
-
-    t = sample_times(s.load_clock, 0.0, scene.duration, rng)
-    r = result.sample(t)
-    # Force on the fingertip from the surface along +x: friction resists the +x drag, so it reads negative.
-    fx = s.load_friction.apply(t, -r.total_friction, rng)
-    fz = s.load_normal.apply(t, np.full(t.shape, float(np.sum(chain.normal_force))), rng)
-    my = s.load_moment.apply(t, -r.friction_moment, rng)
-    records += [
-        (_ns(ti), LOAD_CELL, _wrench(store, ti, "load_cell", fx=a, fz=b, my=c))
-        for ti, a, b, c in zip(t, fx, fz, my, strict=True)
-    ]
+    sensors = (  # topic, frame, its sampling, its three axes' models, which reading it takes
+        (MICRO, "micro_sensor", s.micro_clock, (s.micro_shear, s.micro_normal, s.micro_moment), 0),
+        (LOAD_CELL, "load_cell", s.load_clock, (s.load_friction, s.load_normal, s.load_moment), 1),
+    )
+    for topic, frame, clock, axes, which in sensors:
+        t = sample_times(clock, 0.0, scene.duration, rng)
+        reading = readings_from_result(result.sample(t))[which]
+        true = (reading.force_x, reading.force_z, reading.torque_y)
+        fx, fz, my = (model.apply(t, value, rng) for model, value in zip(axes, true, strict=True))
+        records += [
+            (_ns(ti), topic, _wrench(store, ti, frame, fx=a, fz=b, my=c))
+            for ti, a, b, c in zip(t, fx, fz, my, strict=True)
+        ]
 
     t = sample_times(s.stage_clock, 0.0, scene.duration, rng)
     r = result.sample(t)
@@ -168,7 +159,7 @@ def generate(
             (TRUTH, "fingertip_msgs/msg/SlipEvent"),
         ):
             msgdef, digest = message_definition(store, msgtype)
-            writer.add_topic(topic, msgtype, msgdef, digest, [SENSOR_QOS])
+            writer.add_topic(topic, msgtype, msgdef, digest, [rosbags_qos(topics.SENSOR_PUBLISHER)])
         for stamp, topic, data in records:
             writer.write(topic, stamp, data)
     return {
