@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE = "fingertip_sensors"
@@ -11,6 +13,8 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml", "README.md"]),
         (f"share/{PACKAGE}/config", ["config/micro_sensor.yaml", "config/pd3.yaml"]),
+        (f"share/{PACKAGE}/sessions", sorted(glob("sessions/*.yaml"))),
+        (f"share/{PACKAGE}/layouts", ["layouts/fingertip.json"]),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
@@ -29,6 +33,10 @@ setup(
             "fingertip-detect = fingertip_sensors.detection.offline:main",
             "fingertip-detect-eval = fingertip_sensors.detection.evaluate:main",
             "fingertip-trials = fingertip_sensors.detection.trials:main",
+            "run_scene = fingertip_sensors.nodes.run_scene:main",
+            "fingertip-run = fingertip_sensors.nodes.run_scene:console_main",
+            "stage_emulator = fingertip_sensors.nodes.stage_emulator:main",
+            "live_view = fingertip_sensors.nodes.live_view:main",
         ],
     },
 )
