@@ -196,3 +196,12 @@ def test_the_fused_converter_of_the_shipped_files(name: str) -> None:
             diagonal.to_si(counts),
             diagonal.saturated(counts, diagonal.to_si(counts)),
         )
+
+
+def test_the_fused_converter_judges_clipping_on_the_raw_counts() -> None:
+    doc = _doc(scale=None, matrix=[[0.0, 0.0, 0.0]], offset=[0.0, 0.0, 3.0], channels=3, rated=[1.0])
+    doc["outputs"] = ["force.x"]
+    cal = calibration_from_dict(doc)
+    counts = [0, 0, cal.adc_range[0] + 3]  # inside the A/D range, at its edge once the offset is off
+    values, saturated = cal.converter()(counts, None)
+    assert saturated == cal.saturated(counts, values) is False

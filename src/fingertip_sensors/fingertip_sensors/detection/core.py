@@ -141,7 +141,9 @@ class SlipDetector:
         self._lead = math.nan
         self._lead_stamp = -math.inf
         self._peak_ratio = 0.0
-        self._load_peak = 0.0
+        self._load_zero = math.nan
+        self._load_abs = 0.0
+        self._load_k0 = math.nan
         self._load_normal = math.nan
         self.gross_slips = 0
 
@@ -271,6 +273,7 @@ class SlipDetector:
     def _new_contact(self, depth: float, stamp: float, position: float) -> None:
         self._depth = depth
         self._peak_ratio = 0.0
+        self._load_zero = math.nan
         if self._model is not None and depth > 0:
             self._model.set_depth(depth, stamp, position)
 
@@ -281,15 +284,17 @@ class SlipDetector:
         self._stroke_s0 = position
         self._emitted = set()
         self._gross = False
-        self._load_peak = 0.0
         for ch in (self._micro, self._load):
             ch.test.reset()
             ch.fired = None
             # The reference only sets the zero of the load along the drag (the plateau test fits
             # its own intercept): the mean at rest before a stroke from rest, else the first sample.
             ch.ref = sum(ch.recent) / len(ch.recent) if ch.recent and not self._moving else math.nan
+            if ch is self._load and math.isnan(self._load_zero) and math.isfinite(ch.ref):
+                self._load_zero = ch.ref  # the tangential zero of this contact, at rest
             ch.recent.clear()
             ch.saturated = False
+        self._load_k0 = math.nan
         self._fz.reset_stroke()
         if self._model is not None:
             self._model.new_stroke(stamp)
@@ -360,9 +365,13 @@ class SlipDetector:
         out: list[DetectorWarning] = []
         if "load_stiffness" in self.config.cues:
             out += self._tangential(ch, stamp, fx)
-            if self._moving and math.isfinite(ch.ref) and fz > 0:
-                along = ch.sign * self._direction * (ch.ref - fx)
-                self._load_peak = max(self._load_peak, along)
+            if math.isfinite(self._load_zero) and fz > 0:
+                # |T| / N smoothed over about 20 samples: friction never exceeds mu N, so its
+                # largest value is a lower bound on mu (the only thing a stick phase says of it).
+                self._load_abs += 0.05 * (abs(fx - self._load_zero) - self._load_abs)
+                self._peak_ratio = max(self._peak_ratio, self._load_abs / fz)
+            if ch.test.armed and math.isfinite(ch.test.stiffness) and math.isnan(self._load_k0):
+                self._load_k0 = ch.test.stiffness
         return out
 
     def _saturated(self, ch: _Channel, value: float) -> bool:
@@ -471,6 +480,8 @@ class SlipDetector:
             "stroke": float(self.stroke),
             "travel_m": abs(self._travel(stamp) - self._stroke_s0),
         }
+        if self._peak_ratio > 0:
+            evidence["mu_lower_bound"] = self._peak_ratio
         other = load if gross is micro else micro
         if other.samples:
             evidence[f"{other.name}_plateau_statistic"] = other.test.last_statistic
@@ -491,8 +502,6 @@ class SlipDetector:
         if model is None:
             return
         ratio = 1.0
-        if self._load.samples and math.isfinite(self._load_normal) and self._load_normal > 0:
-            self._peak_ratio = self._load_peak / self._load_normal
         if model.calibrated:
             return
         if not model.calibrate(onset, ratio):
@@ -550,6 +559,9 @@ class SlipDetector:
             "load_stick_stiffness_N_per_m": self._load.test.stiffness,
             "micro_stick_stiffness_N_per_m": self._micro.test.stiffness,
             "mu_lower_bound": self._peak_ratio,
+            "load_stick_ratio": self._load.test.stiffness / self._load_k0
+            if math.isfinite(self._load_k0) and self._load_k0 > 0
+            else math.nan,
             "lead_time_s": self._lead,
             "mu_s": model.mu_s if model is not None else math.nan,
             "mu_k": model.mu_k if model is not None else math.nan,

@@ -219,6 +219,8 @@ def _compile_converter(calibration: Calibration) -> Converter:
     lines = ["def convert(counts, temperature_counts):", f"    {', '.join(names)}, = counts"]
     low, high = cal.adc_range
     clipped = " or ".join(f"{c} <= {low} or {c} >= {high}" for c in names)
+    # The A/D clips on the raw counts, before the offset is taken off them.
+    lines.append(f"    clipped = {clipped}")
     for j, o in enumerate(cal.offset):
         if o != 0.0:
             lines.append(f"    c{j} = c{j} - {o!r}")
@@ -237,7 +239,7 @@ def _compile_converter(calibration: Calibration) -> Converter:
     values = [f"v{i}" for i in range(len(cal.outputs))]
     # abs(v) > rated, written as two comparisons (a NaN compares False either way, as abs does).
     beyond = " or ".join(f"{v} > {r!r} or {v} < {-r!r}" for v, r in zip(values, cal.rated, strict=True))
-    lines.append(f"    return ({', '.join(values)},), bool({clipped} or {beyond})")
+    lines.append(f"    return ({', '.join(values)},), bool(clipped or {beyond})")
     namespace: dict[str, Any] = {}
     exec("\n".join(lines), namespace)  # source built above from validated floats only
     convert: Converter = namespace["convert"]
