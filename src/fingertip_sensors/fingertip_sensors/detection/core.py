@@ -145,6 +145,12 @@ class SlipDetector:
         self._load_abs = 0.0
         self._load_k0 = math.nan
         self._load_normal = math.nan
+        self._stroke_peak = 0.0
+        self._calibrated_onset = math.nan
+        self._sliding_sum = 0.0
+        self._sliding_n = 0
+        self._mu_k_sliding = math.nan
+        self._model_centre_zone = True
         self.gross_slips = 0
 
     # -- bookkeeping ----------------------------------------------------------------------
@@ -272,6 +278,8 @@ class SlipDetector:
 
     def _new_contact(self, depth: float, stamp: float, position: float) -> None:
         self._depth = depth
+        self._model_centre_zone = True
+        self._mu_k_sliding = math.nan
         self._peak_ratio = 0.0
         self._load_zero = math.nan
         if self._model is not None and depth > 0:
@@ -295,6 +303,7 @@ class SlipDetector:
             ch.recent.clear()
             ch.saturated = False
         self._load_k0 = math.nan
+        self._stroke_peak = 0.0
         self._fz.reset_stroke()
         if self._model is not None:
             self._model.new_stroke(stamp)
@@ -370,6 +379,8 @@ class SlipDetector:
                 # largest value is a lower bound on mu (the only thing a stick phase says of it).
                 self._load_abs += 0.05 * (abs(fx - self._load_zero) - self._load_abs)
                 self._peak_ratio = max(self._peak_ratio, self._load_abs / fz)
+                self._stroke_peak = max(self._stroke_peak, self._load_abs)
+                out += self._kinetic(stamp)
             if ch.test.armed and math.isfinite(ch.test.stiffness) and math.isnan(self._load_k0):
                 self._load_k0 = ch.test.stiffness
         return out
@@ -499,13 +510,43 @@ class SlipDetector:
 
     def _calibrate(self, onset: float) -> None:
         model = self._model
-        if model is None:
+        if model is None or model.calibrated:
             return
-        ratio = 1.0
-        if model.calibrated:
-            return
-        if not model.calibrate(onset, ratio):
+        if model.calibrate(onset):
+            self._calibrated_onset = onset
+            self._sliding_sum, self._sliding_n = 0.0, 0
+        else:
             self._count("model_calibration_failed")
+
+    def _kinetic(self, stamp: float) -> list[DetectorWarning]:
+        """After the calibrating gross slip, the sliding force over the normal force is mu_k.
+        Where it is clearly below the peak before the slip (static friction above kinetic), the
+        chain of the believed fingertip, which has neither the real damping nor the real
+        break-away dynamics, cannot time the next strokes' centre-zone slip: tried on generated
+        trials, calibrating mu_k from the slide still put it up to 60 % of the physical lead too
+        early. The model cue then keeps its incipient warnings and lead times but stands down
+        from centre-zone warnings, and says so (``model_centre_zone_off``)."""
+        onset = self._calibrated_onset
+        model = self._model
+        if model is None or math.isnan(onset) or not self._gross or not self._moving:
+            return []
+        since = stamp - onset
+        if since < 0.1:
+            return []
+        if since < 0.4:
+            if self._load_normal > 0:
+                self._sliding_sum += self._load_abs / self._load_normal
+                self._sliding_n += 1
+            return []
+        self._calibrated_onset = math.nan  # decided once
+        if self._sliding_n < 50:
+            return []
+        mu_k = self._sliding_sum / self._sliding_n
+        self._mu_k_sliding = mu_k
+        if mu_k < 0.97 * self._peak_ratio:
+            self._model_centre_zone = False
+            self._count("model_centre_zone_off")
+        return []
 
     # -- model ----------------------------------------------------------------------------
     def _model_warnings(self, stamp: float) -> list[DetectorWarning]:
@@ -526,7 +567,7 @@ class SlipDetector:
                 0.7,
                 {**evidence, "model_first_loaded_slip_s": st.first_loaded_slip},
             )
-        if math.isfinite(st.centre_zone_slip) and not self._gross:
+        if math.isfinite(st.centre_zone_slip) and not self._gross and self._model_centre_zone:
             out += self._emit(
                 stamp,
                 KIND_CENTRE_ZONE_SLIP,
@@ -559,6 +600,7 @@ class SlipDetector:
             "load_stick_stiffness_N_per_m": self._load.test.stiffness,
             "micro_stick_stiffness_N_per_m": self._micro.test.stiffness,
             "mu_lower_bound": self._peak_ratio,
+            "mu_k_sliding": self._mu_k_sliding,
             "load_stick_ratio": self._load.test.stiffness / self._load_k0
             if math.isfinite(self._load_k0) and self._load_k0 > 0
             else math.nan,

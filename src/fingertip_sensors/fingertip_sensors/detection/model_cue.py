@@ -6,8 +6,9 @@ that the chain, replayed over the whole recorded stage history, lets go exactly 
 contact did (bisection on mu: a larger mu holds longer). Calibrating on the moment of gross
 slip rather than on |T|/N makes the prediction carry the believed fingertip's own errors
 (a radius or a stiffness off) consistently: it predicts where this chain lets go, matched to
-where the real one did. If the load cell saw a drop at breakaway (mu_s > mu_k), mu_k is set
-below mu_s by the measured ratio of the sliding to the peak force.
+where the real one did. Where the load cell then shows the contact sliding on clearly less
+friction than the chain's mu (mu_s > mu_k), mu_k is fixed at the measured |T| / N and mu_s fitted
+again.
 
 From then on the chain follows the stage in real time and tells, per stroke: which ends have
 slipped, when the centre zone (|x| <= zone_fraction * a) slipped, and, by running a copy of
@@ -165,24 +166,27 @@ class ModelCue:
             prev = (t, s)
         return run
 
-    def calibrate(self, gross_slip_time: float, kinetic_ratio: float = 1.0) -> bool:
-        """Fit mu so that the chain's gross slip in the current stroke falls at ``gross_slip_time``;
-        ``kinetic_ratio`` = mu_k / mu_s (<= 1). Returns whether a mu in [0.005, 5] does it."""
+    def calibrate(self, gross_slip_time: float, mu_k: float | None = None) -> bool:
+        """Fit mu_s so that the chain's gross slip in the current stroke falls at
+        ``gross_slip_time``, with mu_k = mu_s, or with mu_k fixed at a measured kinetic level.
+        Returns whether a mu_s in [max(mu_k, 0.005), 5] does it."""
         if len(self._history) < 2 or not self._strokes or math.isnan(self.depth):
             self.calibration_error = "no stage history"
             return False
-        ratio = min(max(kinetic_ratio, 0.2), 1.0)
         coarse = max(self.dt, 4e-3)
 
+        def kinetic(mu: float) -> float:
+            return mu if mu_k is None else min(mu_k, mu)
+
         def gross(mu: float, dt: float) -> float:
-            stroke = self._replay(mu, mu * ratio, dt).stroke
+            stroke = self._replay(mu, kinetic(mu), dt).stroke
             if stroke.waiting_for_stick:  # so little friction that it never held in this stroke
                 return -math.inf
             return stroke.gross_slip if math.isfinite(stroke.gross_slip) else math.inf
 
-        lo, hi = math.log(0.005), math.log(5.0)
+        lo, hi = math.log(max(0.005, mu_k or 0.0)), math.log(5.0)
         if gross(math.exp(lo), coarse) > gross_slip_time or gross(math.exp(hi), coarse) < gross_slip_time:
-            self.calibration_error = "no mu in [0.005, 5] reproduces the observed gross slip"
+            self.calibration_error = "no mu in the range reproduces the observed gross slip"
             return False
         for _ in range(22):
             mid = 0.5 * (lo + hi)
@@ -191,7 +195,7 @@ class ModelCue:
             else:
                 hi = mid
         mu = math.exp(0.5 * (lo + hi))
-        self.mu_s, self.mu_k = mu, mu * ratio
+        self.mu_s, self.mu_k = mu, kinetic(mu)
         self._run = self._replay(self.mu_s, self.mu_k, self.dt)
         start = self._strokes[-1]
         times = [h[0] for h in self._history]

@@ -336,6 +336,15 @@ def _make_trials() -> tuple[Trial, ...]:
             seed=35,
         )
     )
+    trials.append(
+        Trial(
+            "two_strokes_mu_s_gt_mu_k",
+            {"mu_s": 0.16, "mu_k": 0.12, "damping_ratio": 0.1, "duration": 9.0},
+            ((0.0, 0.0), (0.3, 0.0), (3.8, 0.007), (4.3, 0.007), (8.8, -0.002), (9.0, -0.002)),
+            seed=38,
+            summary="static above kinetic friction, damped: +7 mm, hold, -9 mm",
+        )
+    )
     # A long press without drag, then a drag.
     trials.append(
         Trial(
