@@ -143,3 +143,22 @@ def test_a_detector_without_a_fingertip_file_refuses_to_start(tmp_path: Path) ->
     )
     assert done.returncode == 2
     assert "threshhold" in done.stderr and "it accepts" in done.stderr
+
+
+@pytest.mark.parametrize("frame_id", ["", "a", "abcd", "load_cell", "micro_sensor"])
+def test_the_node_reads_stamps_and_fields_straight_from_the_cdr_bytes(frame_id: str) -> None:
+    from fingertip_sensors.nodes.slip_detector import _decode  # noqa: PLC0415
+    from geometry_msgs.msg import PointStamped, WrenchStamped  # noqa: PLC0415
+    from rclpy.serialization import serialize_message  # noqa: PLC0415
+
+    w = WrenchStamped()
+    w.header.stamp.sec, w.header.stamp.nanosec, w.header.frame_id = 1_700_000_002, 123_456_789, frame_id
+    w.wrench.force.x, w.wrench.force.z, w.wrench.torque.y = -0.12, 1.07, -0.001
+    assert _decode(serialize_message(w), 6) == (
+        1_700_000_002 + 123_456_789 * 1e-9,
+        (-0.12, 0.0, 1.07, 0.0, -0.001, 0.0),
+    )
+    p = PointStamped()
+    p.header.frame_id, p.point.x, p.point.z = frame_id, 0.004, 0.002
+    assert _decode(serialize_message(p), 3) == (0.0, (0.004, 0.0, 0.002))
+    assert _decode(serialize_message(p)[:-1], 3) is None

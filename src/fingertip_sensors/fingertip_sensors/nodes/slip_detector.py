@@ -11,6 +11,7 @@ stage's motion by interpolation, whatever order the topics arrive in, so the nod
 from __future__ import annotations
 
 import math
+import struct
 import sys
 from typing import Any
 
@@ -73,6 +74,20 @@ _SPECS = [
 ]
 
 
+def _decode(data: bytes, doubles: int) -> tuple[float, tuple[float, ...]] | None:
+    """Header stamp [s] and the trailing float64 fields of a stamped message in CDR (XCDR1,
+    little-endian): encapsulation (4), stamp (8), frame_id (uint32 length + text), padding to 8
+    counted from after the encapsulation, then the doubles. None when the bytes do not fit."""
+    if len(data) < 16 or data[1] != 1:
+        return None
+    sec, nanosec, length = struct.unpack_from("<iII", data, 4)
+    offset = 16 + length
+    offset += -(offset - 4) % 8
+    if offset + 8 * doubles != len(data):
+        return None
+    return sec + nanosec * 1e-9, struct.unpack_from(f"<{doubles}d", data, offset)
+
+
 class SlipDetectorNode(Node):
     def __init__(self) -> None:
         super().__init__("slip_detector")
@@ -93,11 +108,17 @@ class SlipDetectorNode(Node):
         self._pub = self.create_publisher(SlipWarning, topics.SLIP_WARNING, EVENTS)
         self._state = self.create_publisher(DiagnosticStatus, topics.SLIP_STATE, LATCHED)
         self._diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self.create_subscription(PointStamped, topics.STAGE, self._on_stage, _SENSOR_QOS)
+        # Raw subscriptions: the fields the core needs are read straight from the CDR bytes, which
+        # costs a fraction of rclpy building a Python message per sample.
+        self.create_subscription(PointStamped, topics.STAGE, self._on_stage, _SENSOR_QOS, raw=True)
         if p["use_micro_sensor"]:
-            self.create_subscription(WrenchStamped, topics.MICRO_SENSOR, self._wrench("micro"), _SENSOR_QOS)
+            self.create_subscription(
+                WrenchStamped, topics.MICRO_SENSOR, self._wrench("micro"), _SENSOR_QOS, raw=True
+            )
         if p["use_load_cell"]:
-            self.create_subscription(WrenchStamped, topics.LOAD_CELL, self._wrench("load"), _SENSOR_QOS)
+            self.create_subscription(
+                WrenchStamped, topics.LOAD_CELL, self._wrench("load"), _SENSOR_QOS, raw=True
+            )
         can, cannot = self.core.capabilities(micro=p["use_micro_sensor"], load=p["use_load_cell"])
         self.get_logger().info(
             f"fingertip {fingertip.name!r}; can raise: {'; '.join(can) or 'nothing'}"
@@ -116,14 +137,25 @@ class SlipDetectorNode(Node):
         return float(msg.header.stamp.sec) + float(msg.header.stamp.nanosec) * 1e-9
 
     def _wrench(self, role: str) -> Any:
-        def callback(msg: WrenchStamped) -> None:
-            f, t = msg.wrench.force, msg.wrench.torque
-            self._push(role, self._stamp(msg), (f.x, f.z, t.y))
+        def callback(data: bytes) -> None:
+            decoded = _decode(data, 6)
+            if decoded is None:
+                self.core.counters[f"{role}_undecodable"] = (
+                    self.core.counters.get(f"{role}_undecodable", 0) + 1
+                )
+                return
+            stamp, (fx, _fy, fz, _tx, ty, _tz) = decoded
+            self._push(role, stamp, (fx, fz, ty))
 
         return callback
 
-    def _on_stage(self, msg: PointStamped) -> None:
-        self._push("stage", self._stamp(msg), (msg.point.x, msg.point.z))
+    def _on_stage(self, data: bytes) -> None:
+        decoded = _decode(data, 3)
+        if decoded is None:
+            self.core.counters["stage_undecodable"] = self.core.counters.get("stage_undecodable", 0) + 1
+            return
+        stamp, (x, _y, z) = decoded
+        self._push("stage", stamp, (x, z))
 
     def _push(self, role: str, stamp: float, values: tuple[float, ...]) -> None:
         if role == "stage":
