@@ -285,10 +285,34 @@ class _ByteByByteDle:
                     self.state = "hunt"
             elif self.state == "bcc":
                 self.decoder._body_wire = self.wire  # type: ignore[attr-defined]
+                if byte == DLE and not self.decoder._checks(DLE):  # type: ignore[attr-defined]
+                    self.state = "cut"
+                    continue
                 frame = self.decoder._finish(byte)  # type: ignore[attr-defined]
                 if frame is not None:
                     frames.append(frame)
-                self.state = "hunt"
+                self.state = "bcc_dle" if byte == DLE else "hunt"
+            elif self.state == "cut":
+                if byte == STX:
+                    stats.malformed += 1
+                    stats.discard(self.wire + 2, lost_framing=False)
+                    body.clear()
+                    self.wire = 0
+                    self.state = "body"
+                else:
+                    self.decoder._finish(DLE)  # type: ignore[attr-defined]
+                    self.state = "hunt"
+                    frames += self.feed(bytes((byte,)))
+            elif self.state == "bcc_dle":
+                if byte == STX:
+                    body.clear()
+                    self.wire = 0
+                    self.state = "body"
+                elif byte == DLE:
+                    self.state = "hunt_dle"
+                else:
+                    self.state = "hunt"
+                    frames += self.feed(bytes((byte,)))
             elif self.state == "hunt":
                 if byte == DLE:
                     self.state = "hunt_dle"
@@ -306,10 +330,61 @@ class _ByteByByteDle:
         return frames
 
 
+def _frame_with_bcc(layout: FrameLayout, bcc: int, start: int = 0) -> RawFrame:
+    """The first frame from counter ``start`` on whose block check byte is ``bcc``."""
+    encoder = make_encoder("dle", layout)
+    for sequence in range(start, start + 65536):
+        frame = RawFrame(sequence % 65536, (1000, -2000, 3000), None)
+        if encoder.encode(frame)[-1] == bcc:
+            return frame
+    raise AssertionError(f"no frame with a BCC of {bcc:#x}")
+
+
+def test_dle_frames_cut_just_before_their_bcc_lose_only_themselves() -> None:
+    layout = FrameLayout(3)
+    frames = _frames("dle", layout, 400, seed=7)
+    wire = _stream("dle", layout, frames)
+    # 20 frames whose check is not 0x10 (a check of 0x10 is the case below), cut just before it.
+    cut = [i for i in range(3, 400, 17) if wire[i][-1] != DLE][:20]
+    assert len(cut) == 20
+    data = b"".join(w[:-1] if i in cut else w for i, w in enumerate(wire))
+    for chunk in (len(data), 1, 7):  # whole, byte by byte, odd reads
+        decoder = make_decoder("dle", layout)
+        got = [f for at in range(0, len(data), chunk) for f in decoder.feed(data[at : at + chunk])]
+        assert got == [f for i, f in enumerate(frames) if i not in cut]
+        assert (decoder.stats.malformed, decoder.stats.checksum_errors, decoder.stats.resyncs) == (20, 0, 0)
+        assert decoder.stats.bytes_discarded == sum(len(wire[i]) - 1 for i in cut)
+
+
+def test_dle_a_bcc_of_0x10_is_not_taken_for_the_next_frame_start() -> None:
+    layout = FrameLayout(3)
+    encoder = make_encoder("dle", layout)
+    special = _frame_with_bcc(layout, DLE)
+    after = RawFrame((special.sequence + 1) % 65536, (5, 6, 7), None)
+    good = encoder.encode(special) + encoder.encode(after)
+    stray = encoder.encode(special) + b"z" + encoder.encode(after)
+    for data, discarded in ((good, 0), (stray, 1)):
+        for chunk in (len(data), 1):
+            decoder = make_decoder("dle", layout)
+            got = [f for at in range(0, len(data), chunk) for f in decoder.feed(data[at : at + chunk])]
+            assert got == [special, after]
+            assert (decoder.stats.bytes_discarded, decoder.stats.resyncs) == (discarded, discarded)
+    # Cut before a BCC that would have been 0x10: its bytes check against the next frame's DLE,
+    # so it cannot be told from a good frame; both are kept.
+    assert make_decoder("dle", layout).feed(encoder.encode(special)[:-1] + encoder.encode(after)) == [
+        special, after]
+    # A BCC damaged into 0x10 just before the next frame: a checksum error, the next frame kept.
+    damaged = encoder.encode(_frame_with_bcc(layout, 0x55))[:-1] + bytes((DLE,)) + encoder.encode(after)
+    decoder = make_decoder("dle", layout)
+    assert decoder.feed(damaged) == [after]
+    assert (decoder.stats.checksum_errors, decoder.stats.malformed, decoder.stats.resyncs) == (1, 0, 0)
+
+
 # Streams rich in framing bytes: good frames, cut frames, DLE/STX/ETX runs and random bytes.
 _dle_pieces = st.one_of(
     st.integers(0, 30).map(lambda i: ("frame", i)),
     st.integers(0, 30).map(lambda i: ("cut", i)),
+    st.integers(0, 30).map(lambda i: ("no_bcc", i)),
     st.lists(st.sampled_from([DLE, STX, ETX, 0x00, 11, 0x30]), max_size=6).map(lambda b: ("raw", bytes(b))),
     st.binary(max_size=20).map(lambda b: ("raw", b)),
 )
@@ -322,13 +397,14 @@ def test_dle_decoder_agrees_with_the_byte_by_byte_rules(
 ) -> None:
     layout = FrameLayout(3)
     wire = _stream("dle", layout, _frames("dle", layout, 31, seed=5))
+    wire[30] = make_encoder("dle", layout).encode(_frame_with_bcc(layout, DLE))
     data = b""
     for kind, value in pieces:
         if kind == "raw":
             data += value  # type: ignore[operator]
         else:
             frame = wire[value]  # type: ignore[index]
-            data += frame if kind == "frame" else frame[: len(frame) // 2]
+            data += {"frame": frame, "cut": frame[: len(frame) // 2], "no_bcc": frame[:-1]}[kind]
     reference = _ByteByByteDle(layout)
     expected = reference.feed(data)
     decoder = make_decoder("dle", layout)

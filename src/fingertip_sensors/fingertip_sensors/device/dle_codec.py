@@ -6,8 +6,15 @@ Frame on the wire (all multi-byte fields little-endian, two's complement)::
 
 ``DLE``=0x10, ``STX``=0x02, ``ETX``=0x03. ``LEN`` counts the bytes from ``LEN`` through the last
 data byte before stuffing. ``CMD`` is 0x30 (a streamed sample). Every 0x10 between ``LEN`` and the
-last data byte is sent twice. ``BCC`` is the XOR of the unstuffed bytes from ``LEN`` through
-``ETX`` and is not stuffed.
+last data byte is sent twice. ``BCC`` is the XOR of the unstuffed bytes from ``LEN`` through the
+last data byte and of ``ETX``; the ``DLE`` before ``ETX`` (like ``DLE STX`` and the stuffing DLEs)
+is not in it, and ``BCC`` itself is not stuffed.
+
+Because ``BCC`` is not stuffed, a ``DLE`` where the ``BCC`` belongs is either a ``BCC`` of 0x10
+or the start of the next frame (the frame was cut just before its ``BCC``); the byte after it
+decides. A frame whose check is not 0x10 followed by ``DLE STX`` was cut: it is dropped as
+malformed and the next frame is read from that ``DLE STX``. A frame whose check is 0x10 is good
+either way (its bytes match the check) and the ``DLE`` may still start the next frame.
 """
 
 from __future__ import annotations
@@ -27,8 +34,10 @@ _HEADER = 5  # LEN, CMD, SEQ(2), STATUS
 _COUNT_MIN = -(1 << 15)
 _COUNT_MAX = (1 << 15) - 1
 
-# Decoder states.
-_HUNT, _HUNT_DLE, _BODY, _BODY_DLE, _BCC = range(5)
+# Decoder states. _BCC_DLE: a good frame ended with a BCC of 0x10, which may also be the next frame's
+# DLE. _CUT: a DLE came where the BCC belongs and the frame does not check against it; an STX next
+# says the frame was cut before its BCC, anything else that the DLE was a wrong BCC.
+_HUNT, _HUNT_DLE, _BODY, _BODY_DLE, _BCC, _BCC_DLE, _CUT = range(7)
 
 # RawFrame's generated __new__ is a Python function; the hot path builds the tuple in one C call.
 _new_frame = tuple.__new__
@@ -102,6 +111,8 @@ class DleDecoder:
         ):
             frame = self._whole(data, 2, data[-1])
             if frame is not None:
+                if data[-1] == DLE:
+                    self._state = _BCC_DLE
                 return [frame]
         return self._feed(data)
 
@@ -159,6 +170,8 @@ class DleDecoder:
                     if frame is not None:
                         frames.append(frame)
                         pos = end + 3
+                        if data[end + 2] == DLE:
+                            state = _BCC_DLE
                         continue
                 state = _HUNT_DLE
                 pos = start + 1
@@ -188,10 +201,35 @@ class DleDecoder:
                     stats.discard(self._body_wire + 2)
                     state = _HUNT
             elif state == _BCC:
+                if byte == DLE and not self._checks(DLE):
+                    state = _CUT  # the next byte decides: a cut frame or a wrong BCC
+                    continue
                 frame = self._finish(byte)
                 if frame is not None:
                     frames.append(frame)
-                state = _HUNT
+                state = _BCC_DLE if byte == DLE else _HUNT
+            elif state == _BCC_DLE:
+                if byte == STX:  # the BCC's 0x10 was also the next frame's DLE
+                    body.clear()
+                    self._body_wire = 0
+                    state = _BODY
+                elif byte == DLE:
+                    state = _HUNT_DLE
+                else:
+                    pos -= 1  # a stray byte after a frame: hunt from it
+                    state = _HUNT
+            elif state == _CUT:
+                if byte == STX:
+                    # Cut just before its BCC: only this frame is lost, the DLE STX starts the next.
+                    stats.malformed += 1
+                    stats.discard(self._body_wire + 2, lost_framing=False)
+                    body.clear()
+                    self._body_wire = 0
+                    state = _BODY
+                else:
+                    self._finish(DLE)  # the DLE was this frame's (wrong) BCC
+                    pos -= 1
+                    state = _HUNT
             elif byte == STX:  # _HUNT_DLE from here on
                 body.clear()
                 self._body_wire = 0
@@ -217,6 +255,16 @@ class DleDecoder:
         if self._layout.with_temperature:
             return _new_frame(RawFrame, (fields[2], fields[4:-1], fields[-1], fields[3]))
         return _new_frame(RawFrame, (fields[2], fields[4:], None, fields[3]))
+
+    def _checks(self, bcc: int) -> bool:
+        """Whether the frame in the body is well formed and its check is ``bcc`` (nothing counted)."""
+        body = self._body
+        return (
+            len(body) == self._length
+            and body[0] == self._length
+            and body[1] == CMD_SAMPLE
+            and reduce(xor, body, ETX) == bcc
+        )
 
     def _finish(self, bcc: int) -> RawFrame | None:
         body = self._body
