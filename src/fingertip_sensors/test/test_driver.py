@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import random
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -58,8 +59,9 @@ class Rig:
             on_state=lambda state, _reason: self.states.append(state),
         )
         self.driver.start()
-        wait_for(lambda: self.driver.stats().state is LinkState.CONNECTED, "the driver to open the pty")
+        wait_for(lambda: self.driver.stats().state is LinkState.OPENED, "the driver to open the pty")
         self.prime()
+        assert self.driver.stats().state is LinkState.CONNECTED
 
     def prime(self) -> None:
         """Send frames until one comes through: a decoder may drop the first (CSV drops a line)."""
@@ -171,7 +173,7 @@ def test_unplug_and_replug_recovers_and_reanchors(rig_factory: Callable[..., Rig
     wait_for(lambda: LinkState.DISCONNECTED in rig.states, "the driver to see the unplug")
     unplugged = sum(not rig.emulator.emit().delivered for _ in range(30))  # the device keeps counting
     rig.link.plug()
-    wait_for(lambda: rig.driver.stats().connects >= 2, "the driver to reopen the port")
+    wait_for(lambda: rig.states[-1] is LinkState.OPENED, "the driver to reopen the port")
     before_prime = len(rig.samples)
     rig.prime()
     first_after = rig.samples[-1].sequence
@@ -197,11 +199,68 @@ def test_silent_device_is_reported_then_resumes(rig_factory: Callable[..., Rig])
     rig.send(20)
     wait_for(lambda: rig.driver.stats().state is LinkState.SILENT, "the silence to be reported")
     assert "no data" in rig.driver.stats().last_error
-    wait_for(lambda: rig.driver.stats().state is LinkState.CONNECTED, "the driver to reopen")
+    wait_for(lambda: rig.driver.stats().state is LinkState.OPENED, "the driver to reopen")
     rig.prime()
     before = len(rig.samples)
     rig.send(30)
     assert len(rig.samples) >= before + 30
+
+
+def test_a_mute_or_babbling_device_is_never_connected(rig_factory: Callable[..., Rig]) -> None:
+    rig = rig_factory("pd3", "dle", silence_timeout_s=0.2)
+    rig.states.clear()
+    seen: set[LinkState] = set()
+
+    def watch(seconds: float, write: Callable[[], object]) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            write()
+            seen.add(rig.driver.stats().state)
+            time.sleep(0.002)
+
+    # Mute: the port reopens after each silence, and opening it is not connecting.
+    wait_for(lambda: LinkState.SILENT in rig.states, "the silence to be reported")
+    connects = rig.driver.stats().connects
+    watch(0.8, lambda: None)
+    # Babbling: bytes, but no valid frame (a wrong baud rate or codec looks like this).
+    noise = random.Random(4)
+    babble = lambda: rig.link.write(bytes(noise.randrange(256) for _ in range(16)).replace(b"\x10", b"\x11"))  # noqa: E731
+    watch(0.8, babble)
+    assert seen <= {LinkState.OPENED, LinkState.SILENT}, seen
+    assert LinkState.OPENED in seen and LinkState.CONNECTED not in rig.states
+    stats = rig.driver.stats()
+    assert stats.connects == connects and stats.bytes_discarded > 0 and stats.resyncs > 0
+    assert "no valid frame" in stats.last_error
+    # The first valid frame connects.
+    wait_for(lambda: rig.driver.stats().state is LinkState.OPENED, "the driver to reopen")
+    rig.prime()
+    assert rig.driver.stats().state is LinkState.CONNECTED
+    assert rig.driver.stats().connects == connects + 1
+
+
+def test_a_repeated_frame_is_published_once(rig_factory: Callable[..., Rig]) -> None:
+    rig = rig_factory("pd3", "dle")
+    rig.send(5)
+    before = rig.driver.stats()
+    start = len(rig.samples)
+    sequences = []
+    for i in range(40):
+        data, sent = rig.emulator.frame_bytes()
+        sequences.append(sent.sequence)
+        assert rig.link.write(data)
+        time.sleep(0.001)
+        if i % 10 == 3:  # the same frame again, under a millisecond later
+            assert rig.link.write(data)
+            time.sleep(0.0008)
+    wait_for(lambda: len(rig.samples) >= start + 40, "40 samples")
+    time.sleep(0.05)
+    got = rig.samples[start:]
+    assert [s.sequence for s in got] == sequences
+    stats = rig.driver.stats()
+    assert stats.duplicate_samples - before.duplicate_samples == 4
+    assert stats.counter_jumps == before.counter_jumps and stats.lost_samples == before.lost_samples
+    stamps = [s.stamp_ns for s in got]
+    assert stamps == sorted(stamps)
 
 
 def test_tare_through_the_driver(rig_factory: Callable[..., Rig]) -> None:
@@ -247,8 +306,8 @@ def test_missing_port_is_reported_and_retried(tmp_path: Path) -> None:
         assert "nothing" in errors[0]
         # Retried until the device appears: plugged in later, it is opened without a restart.
         link.plug()
-        wait_for(lambda: driver.stats().state is LinkState.CONNECTED, "the driver to open the late port")
-        assert driver.stats().connects == 1
+        wait_for(lambda: driver.stats().state is LinkState.OPENED, "the driver to open the late port")
+        assert driver.stats().connects == 0
     finally:
         driver.stop()
         link.unplug()

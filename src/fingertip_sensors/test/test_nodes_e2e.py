@@ -7,6 +7,7 @@ that each test knows exactly which frames went onto the wire.
 from __future__ import annotations
 
 import math
+import random
 import subprocess
 import threading
 import time
@@ -432,3 +433,58 @@ def test_emulator_unplugged_and_silent_are_reported_and_recovered(
             process.terminate()
         for process in processes:
             _reap(process)
+
+
+def test_a_mute_or_babbling_device_is_never_reported_healthy(graph: Graph, tmp_path: Path) -> None:
+    """The real driver over a real pty: no OK, no ``connected`` before a valid frame after a (re)open."""
+    calibration = load_calibration(CONFIG / "pd3.yaml")
+    link = PtyLink(tmp_path / "mute")
+    link.plug()
+    emulator = Emulator(
+        link, make_encoder("dle", calibration.layout), calibration, IndexedRamp(RATE, 1e-3, (0.0, 1.0)),
+        rate_hz=RATE,
+    )
+    ns = ["--ros-args", "-r", "__ns:=/mute"]
+    process = subprocess.Popen(
+        [str(EXE / "pd3_driver"), *ns, "-p", f"port:={link.link_path}", "-p", "diagnostics_period:=0.1",
+         "-p", "silence_timeout:=0.3", "-p", "reconnect_backoff_max:=0.2"],
+        stdout=(tmp_path / "mute.log").open("wb"),
+        stderr=subprocess.STDOUT,
+    )
+
+    def reports(after_ns: int) -> list[tuple[int, dict[str, str]]]:
+        out = []
+        for array in list(graph.diagnostics):
+            stamp = array.header.stamp.sec * 1_000_000_000 + array.header.stamp.nanosec
+            for status in array.status:
+                if "/mute/pd3_driver:" in status.name and stamp > after_ns:
+                    values = {kv.key: kv.value for kv in status.values}
+                    out.append((stamp, {"level": str(status.level[0]), "message": status.message, **values}))
+        return out
+
+    noise = random.Random(11)
+    try:
+        wait_for(lambda: len(reports(0)) >= 1, "the first report")
+        # Mute, then babbling (bytes with no valid frame: a wrong baud rate or codec), 2 s each.
+        for babble in (False, True):
+            start = time.time_ns()
+            while time.time_ns() - start < 2_000_000_000:
+                if babble:
+                    link.write(bytes(noise.randrange(256) for _ in range(16)))
+                time.sleep(0.001)
+            got = reports(start)
+            assert len(got) >= 10
+            assert {r["level"] for _, r in got} == {"2"}, got  # ERROR, every one
+            assert {r["connection"] for _, r in got} <= {"opened", "silent"}
+            assert "opened" in {r["connection"] for _, r in got}  # it was reopened meanwhile
+            assert all(r["connects"] == "0" for _, r in got)
+        assert int(got[-1][1]["bytes_discarded"]) > 0
+        # Valid frames: connected, and OK once an interval is clean.
+        emulator.start()
+        wait_for(lambda: any(r["connection"] == "connected" and r["level"] == "0"
+                             for _, r in reports(0)), "an OK connected report")
+    finally:
+        emulator.stop()
+        process.terminate()
+        _reap(process)
+        link.unplug()

@@ -1,9 +1,15 @@
 """What a driver's periodic diagnostics report says, from two snapshots of its statistics.
 
-The policy lives here, without ROS, so that it is tested on its own: ERROR while the link is not
-connected (the reason is the last error), WARN for a report interval that saw new lost, bad or
-saturated samples, OK otherwise. The node copies the report into a
-diagnostic_msgs/DiagnosticStatus.
+The policy lives here, without ROS, so that it is tested on its own:
+
+* ERROR while the link is not connected, i.e. no valid frame has been decoded since the link was
+  last (re)opened (``opened``, ``silent``, ``disconnected``, ``starting``): an open port is not a
+  working device, and a mute or babbling one must never read as healthy;
+* WARN for a report interval, while connected, that decoded no frame at all, or saw new lost,
+  bad, saturated or duplicated samples, or discarded bytes;
+* OK ("streaming") otherwise.
+
+The node copies the report into a diagnostic_msgs/DiagnosticStatus.
 """
 
 from __future__ import annotations
@@ -50,13 +56,35 @@ def driver_report(
         previous.checksum_errors + previous.malformed_frames
     )
     new_saturated = stats.saturated_samples - previous.saturated_samples
+    new_duplicates = stats.duplicate_samples - previous.duplicate_samples
+    new_samples = stats.samples - previous.samples
+    new_discarded = stats.bytes_discarded - previous.bytes_discarded
+    new_resyncs = stats.resyncs - previous.resyncs
+    discarded = f"{new_discarded} bytes discarded, {new_resyncs} resyncs" if new_discarded else ""
     if stats.state is not LinkState.CONNECTED:
-        level, message = Level.ERROR, f"{stats.state.value}: {stats.last_error}"
-    elif new_lost or new_bad or new_saturated:
+        level = Level.ERROR
+        if stats.state is LinkState.OPENED:
+            parts = [
+                "no valid frame since the link was opened",
+                f"{discarded or 'no bytes discarded'} since last report",
+            ]
+            if stats.last_error:
+                parts.append(f"last error: {stats.last_error}")
+            message = f"opened: {'; '.join(parts)}"
+        else:
+            message = f"{stats.state.value}: {stats.last_error or 'the link was not opened yet'}"
+    elif new_samples == 0:
         level = Level.WARN
-        message = (
-            f"{new_lost} lost, {new_bad} bad frames, {new_saturated} saturated samples since last report"
-        )
+        detail = ", ".join(part for part in (f"{new_bad} bad frames" if new_bad else "", discarded) if part)
+        message = "no valid frame since last report" + (f" ({detail})" if detail else "")
+    elif new_lost or new_bad or new_saturated or new_duplicates or new_discarded:
+        level = Level.WARN
+        message = f"{new_lost} lost, {new_bad} bad frames, {new_saturated} saturated samples"
+        if new_duplicates:
+            message += f", {new_duplicates} duplicates dropped"
+        if discarded:
+            message += f", {discarded}"
+        message += " since last report"
     else:
         level, message = Level.OK, "streaming"
     values = {
@@ -72,6 +100,7 @@ def driver_report(
         "saturated_now": str(last_sample is not None and last_sample.saturated),
         "connects": str(stats.connects),
         "counter_jumps": str(stats.counter_jumps),
+        "duplicate_samples": str(stats.duplicate_samples),
         "tare_bias": ", ".join(f"{b:.6g}" for b in tare_bias),
         "last_error": stats.last_error,
     }

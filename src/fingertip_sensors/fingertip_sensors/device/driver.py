@@ -26,7 +26,10 @@ from fingertip_sensors.device.transport import Transport, TransportError
 
 class LinkState(enum.Enum):
     STARTING = "starting"
+    OPENED = "opened"
+    """The link is open but no valid frame has been decoded since it was (re)opened."""
     CONNECTED = "connected"
+    """A valid frame was decoded since the link was last (re)opened."""
     SILENT = "silent"
     DISCONNECTED = "disconnected"
     STOPPED = "stopped"
@@ -63,6 +66,8 @@ class DriverStats:
     saturated_samples: int = 0
     connects: int = 0
     counter_jumps: int = 0
+    duplicate_samples: int = 0
+    """Samples dropped because they repeated the previous sample's counter."""
     sink_errors: int = 0
     last_error: str = ""
 
@@ -80,7 +85,9 @@ class SensorDriver:
     """Reads ``transport`` in a dedicated thread and calls ``on_sample`` for every good frame.
 
     ``clock_ns`` gives the host time (the ROS clock in the node) that stamps are anchored to.
-    ``on_state`` is called from the reader thread on every link state change with a reason.
+    ``on_state`` is called from the reader thread on every link state change with a reason. The
+    link is ``OPENED`` once the transport opens and ``CONNECTED`` only once a valid frame has been
+    decoded after that open; ``connects`` counts those connections.
     """
 
     def __init__(
@@ -153,6 +160,7 @@ class SensorDriver:
             bytes_discarded=codec.bytes_discarded,
             saturated_samples=self._saturated,
             counter_jumps=self._stamper.counter_jumps,
+            duplicate_samples=self._stamper.duplicates,
             sink_errors=self._sink_errors,
             last_error=base.last_error or self._sink_error,
         )
@@ -162,10 +170,12 @@ class SensorDriver:
             old = self._stats
             if old.state is state and not connected:
                 return
+            # The last error stays what went wrong; opening the port again does not clear it.
+            keep_error = state in (LinkState.CONNECTED, LinkState.OPENED)
             self._stats = replace(
                 old,
                 state=state,
-                last_error=reason if state is not LinkState.CONNECTED else old.last_error,
+                last_error=old.last_error if keep_error else reason,
                 connects=old.connects + (1 if connected else 0),
             )
         if self._on_state is not None:
@@ -182,7 +192,9 @@ class SensorDriver:
                 self._stop.wait(backoff)
                 backoff = min(2 * backoff, self._backoff_max)
                 continue
-            self._set_state(LinkState.CONNECTED, f"opened {transport.description}", connected=True)
+            # Not connected yet: an open port says nothing about the device (it may be mute, or
+            # babble at the wrong baud rate); the first valid frame connects (_read_until_fault).
+            self._set_state(LinkState.OPENED, f"opened {transport.description}, no valid frame yet")
             self._decoder.reset()
             self._stamper.reconnect()  # an outage still shows as a counter gap
             try:
@@ -222,7 +234,11 @@ class SensorDriver:
                 frames = feed(data)
                 if frames:
                     last_data = started
-                    got_frames = True
+                    if not got_frames:
+                        got_frames = True
+                        self._set_state(
+                            LinkState.CONNECTED, f"valid frames from {transport.description}", connected=True
+                        )
                     for frame in frames:
                         handle(frame, receive_ns)
                     # Read returned -> last sample of the chunk handed to the sink (published).
@@ -239,7 +255,10 @@ class SensorDriver:
 
     def _handle(self, frame: RawFrame, receive_ns: int) -> None:
         sequence, counts, temperature, status = frame
-        stamp_ns, lost, _ = self._stamp(sequence, receive_ns)
+        stamped = self._stamp(sequence, receive_ns)
+        if stamped is None:
+            return  # the previous sample repeated: published once (the stamper counts it)
+        stamp_ns, lost, _ = stamped
         values, saturated = self._convert(counts, temperature)
         if status & STATUS_OVERLOAD:
             saturated = True

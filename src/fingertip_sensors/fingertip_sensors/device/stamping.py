@@ -4,6 +4,10 @@ A sample's stamp is ``n / rate + offset`` where ``n`` is the unwrapped counter. 
 lower envelope of ``receive_time - n / rate``: a sample cannot have been taken after it arrived,
 so the smallest offset seen is the best anchor, and it may rise by at most ``drift_allowance``
 seconds per second so that a device crystal slower than nominal is still followed.
+
+A sample with the same counter as the one before is the same sample delivered twice (a link or
+adapter that repeats a frame): ``stamp`` returns None for it, to be dropped, and counts it in
+``duplicates``; it neither re-anchors time nor counts as a counter jump.
 """
 
 from __future__ import annotations
@@ -46,6 +50,7 @@ class CounterStamper:
         self._drift = drift_allowance
         self._slack = burst_slack_s
         self.counter_jumps = 0
+        self.duplicates = 0
         self.reset()
 
     def reset(self) -> None:
@@ -68,7 +73,8 @@ class CounterStamper:
         """
         self._reopened = True
 
-    def stamp(self, sequence: int, receive_ns: int) -> Stamp:
+    def stamp(self, sequence: int, receive_ns: int) -> Stamp | None:
+        """The stamp of a sample, or None when it repeats the last sample's counter (drop it)."""
         last = self._last_seq
         self._last_seq = sequence
         if last is None:
@@ -80,9 +86,13 @@ class CounterStamper:
             # the usual case skips these checks).
             elapsed_s = max(0, since_ns) / _NS
             plausible = elapsed_s * self._rate + self._slack * self._rate + 16
+            unambiguous = elapsed_s * self._rate < self._modulus // 2
+            if delta == 0 and unambiguous:
+                # The same sample again. After a reopen the next new sample still re-anchors.
+                self.duplicates += 1
+                return None
             if self._reopened:
                 self._reopened = False
-                unambiguous = elapsed_s * self._rate < self._modulus // 2
                 lost = delta - 1 if unambiguous and 0 < delta <= plausible else 0
                 return self._anchor(receive_ns, lost)
             if delta == 0 or delta > self._modulus // 2 or delta > plausible:

@@ -221,6 +221,9 @@ class DriverNode(Node):
         logger = self.get_logger()
         if state is LinkState.CONNECTED:
             logger.info(f"link {state.value}: {reason}")
+        elif state is LinkState.OPENED:
+            # Throttled too: a mute device is reopened after every silence timeout.
+            logger.info(f"link {state.value}: {reason}", throttle_duration_sec=5.0)
         elif state is not LinkState.STOPPED:
             # Throttled: a retry loop while unplugged would otherwise flood the log.
             logger.warning(f"link {state.value}: {reason}; retrying", throttle_duration_sec=5.0)
@@ -229,7 +232,9 @@ class DriverNode(Node):
         samples = int(self.params["tare_samples"])
         if self.driver.stats().state is not LinkState.CONNECTED:
             response.success = False
-            response.message = f"not taring: the link is {self.driver.stats().state.value}"
+            response.message = (
+                f"not taring: the link is {self.driver.stats().state.value} (no valid frames coming in)"
+            )
             return response
         self.driver.tare.start(samples)
         timeout = 2.0 * samples / self.params["sample_rate"] + 1.0
