@@ -122,6 +122,25 @@ def test_unreadable_file_is_named(tmp_path: Path) -> None:
         load_calibration(tmp_path / "list.yaml")
 
 
+def test_a_yaml_syntax_error_is_one_line_naming_file_line_and_column(tmp_path: Path) -> None:
+    path = tmp_path / "broken.yaml"
+    path.write_text("sensor: x\nchannels: 3\noutputs: [force.x, force.z\nmatrix: [[1, 0, 0]]\n")
+    with pytest.raises(CalibrationError) as caught:
+        load_calibration(path)
+    assert str(caught.value) == (
+        f"calibration {path}: not valid YAML at line 4, column 7: expected ',' or ']', but got ':' "
+        "(while parsing a flow sequence begun at line 3, column 10)")
+    path.write_text("sensor: x\n  channels: 3\n")
+    one_line = r"^[^\n]*at line 2, column 11: mapping values are not allowed here$"
+    with pytest.raises(CalibrationError, match=one_line):
+        load_calibration(path)
+    path.write_bytes(b"\xff\xfe")
+    with pytest.raises(CalibrationError, match=r"^[^\n]*cannot be read: not UTF-8 text"):
+        load_calibration(path)
+    with pytest.raises(CalibrationError, match=r"cannot be read: Is a directory$"):
+        load_calibration(tmp_path)
+
+
 def test_shipped_files_describe_their_sensors() -> None:
     pd3 = load_calibration(CONFIG / "pd3.yaml")
     micro = load_calibration(CONFIG / "micro_sensor.yaml")

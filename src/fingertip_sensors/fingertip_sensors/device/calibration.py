@@ -266,13 +266,35 @@ def _floats(doc: dict[str, Any], key: str, source: str) -> list[float]:
     return [float(v) for v in value]
 
 
+def _where(mark: Any) -> str:
+    return f"line {mark.line + 1}, column {mark.column + 1}"
+
+
+def _yaml_problem(error: yaml.YAMLError) -> str:
+    """A YAML syntax error in one line: where it is, what is wrong, and what it was inside."""
+    if not isinstance(error, yaml.MarkedYAMLError) or error.problem_mark is None:
+        return f"not valid YAML: {' '.join(str(error).split())}"
+    problem = f"not valid YAML at {_where(error.problem_mark)}: {error.problem}"
+    if error.context:
+        begun = f" begun at {_where(error.context_mark)}" if error.context_mark is not None else ""
+        problem += f" ({error.context}{begun})"
+    return problem
+
+
 def load_calibration(path: str | Path) -> Calibration:
     """Read and validate a calibration YAML file."""
     source = str(path)
     try:
-        doc = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as error:
-        raise CalibrationError(f"calibration {source}: cannot be read: {error}") from error
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as error:
+        raise CalibrationError(f"calibration {source}: cannot be read: {error.strerror or error}") from error
+    except UnicodeDecodeError as error:
+        raise CalibrationError(f"calibration {source}: cannot be read: not UTF-8 text ({error.reason} "
+                               f"at byte {error.start})") from error
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise CalibrationError(f"calibration {source}: {_yaml_problem(error)}") from error
     if not isinstance(doc, dict):
         raise CalibrationError(f"calibration {source}: must be a mapping, got {type(doc).__name__}")
     return calibration_from_dict(doc, source)
