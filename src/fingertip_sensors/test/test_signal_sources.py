@@ -61,6 +61,26 @@ def test_bag_source_names_a_missing_topic(tmp_path: Path) -> None:
         RecordedWrench(tmp_path / "bag", "/missing", OUTPUTS)
 
 
+def test_bag_source_refuses_a_missing_bag_or_a_topic_of_another_type(tmp_path: Path) -> None:
+    # A ValueError naming the bag (the emulator node turns it into one start-up line, exit 2).
+    with pytest.raises(ValueError, match=r"^bag .*nothing cannot be read: "):
+        RecordedWrench(tmp_path / "nothing", LOAD_CELL, OUTPUTS)
+    from rosbags.rosbag2 import Writer  # noqa: PLC0415
+    from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415
+
+    store = get_typestore(Stores.LATEST)
+    with Writer(tmp_path / "points", version=9) as writer:
+        connection = writer.add_connection("/p", "geometry_msgs/msg/PointStamped", typestore=store)
+        msg = store.types["geometry_msgs/msg/PointStamped"](
+            header=store.types["std_msgs/msg/Header"](
+                stamp=store.types["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="f"),
+            point=store.types["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0))
+        writer.write(connection, 1, store.serialize_cdr(msg, "geometry_msgs/msg/PointStamped"))
+    with pytest.raises(ValueError, match=r"topic '/p' is geometry_msgs/msg/PointStamped; allowed is "
+                                         r"geometry_msgs/msg/WrenchStamped$"):
+        RecordedWrench(tmp_path / "points", "/p", OUTPUTS)
+
+
 @pytest.fixture(scope="module")
 def model_run() -> object:
     pytest.importorskip("fingertip_model")

@@ -65,10 +65,15 @@ class PtyLink:
             tty.setraw(slave)
             os.set_blocking(master, False)
             temporary = self.link_path.with_name(self.link_path.name + ".new")
-            with contextlib.suppress(FileNotFoundError):
-                temporary.unlink()
-            temporary.symlink_to(os.ttyname(slave))
-            temporary.replace(self.link_path)
+            try:
+                with contextlib.suppress(FileNotFoundError):
+                    temporary.unlink()
+                temporary.symlink_to(os.ttyname(slave))
+                temporary.replace(self.link_path)
+            except OSError:
+                os.close(master)
+                os.close(slave)
+                raise
             # Holding the slave open keeps writes working while no driver has the port open.
             self._master, self._slave = master, slave
 

@@ -86,11 +86,20 @@ class RecordedWrench:
         store = get_typestore(Stores.LATEST)
         times: list[float] = []
         values: list[tuple[float, ...]] = []
-        with AnyReader([Path(bag)], default_typestore=store) as reader:
+        try:
+            reader = AnyReader([Path(bag)], default_typestore=store)
+            reader.open()
+        except Exception as error:  # rosbags' reader errors have no common public base
+            raise ValueError(f"bag {bag} cannot be read: {error}") from error
+        try:
             connections = [c for c in reader.connections if c.topic == topic]
             if not connections:
                 topics = sorted({c.topic for c in reader.connections})
                 raise ValueError(f"bag {bag} has no topic {topic!r}; it has {topics}")
+            wrench_type = "geometry_msgs/msg/WrenchStamped"
+            wrong = sorted({c.msgtype for c in connections} - {wrench_type})
+            if wrong:
+                raise ValueError(f"bag {bag} topic {topic!r} is {wrong[0]}; allowed is {wrench_type}")
             for connection, _, raw in reader.messages(connections=connections):
                 msg: Any = reader.deserialize(raw, connection.msgtype)
                 stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
@@ -104,6 +113,8 @@ class RecordedWrench:
                 )
                 times.append(stamp)
                 values.append(tuple(wrench[_FIELD_INDEX[name]] for name in outputs))
+        finally:
+            reader.close()
         if not times:
             raise ValueError(f"bag {bag} topic {topic!r} has no messages")
         start = times[0]

@@ -105,7 +105,13 @@ class EmulatorNode(Node):
             celsius=p["celsius"] if calibration.temperature is not None else None,
         )
         if p["plugged"]:
-            link.plug()
+            try:
+                link.plug()
+            except OSError as error:
+                raise StartupError(
+                    f"parameter link_path={p['link_path']!r} refused: {error.strerror}; allowed is a path "
+                    "in an existing, writable folder"
+                ) from error
         emulator.paused = p["silent"]
         self.get_logger().info(f"emulating {calibration.sensor} with codec {codec} on {link.description}")
         return emulator
