@@ -295,15 +295,33 @@ def test_bad_parameters_are_refused_with_a_reason(graph: Graph, sensors: dict[st
     result = _set(graph, "pd3_driver", "tare_samples", ParameterValue(type=ParameterType.PARAMETER_INTEGER))
     assert not result.successful and "tare_samples" in result.reason
     result = _set(graph, "pd3_driver", "codec", ParameterValue(type=string, string_value="csv"))
-    assert not result.successful and "codec" in result.reason
+    assert not result.successful
+    assert result.reason == ("parameter codec='csv' refused: allowed only at start-up, it is read-only "
+                             "(--ros-args -p codec:=...)")
+    # A wrong type names the parameter (not rclpy's "expected '2' got '3'").
+    double = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=5.0)
+    result = _set(graph, "pd3_driver", "tare_samples", double)
+    assert (result.successful, result.reason) == (
+        False, "parameter tare_samples=5.0 refused: allowed is an integer")
+    # An undeclared name is named, with the accepted ones (not "undeclared parameter(s): []").
+    result = _set(graph, "pd3_driver", "tare_sample", double)
+    assert not result.successful
+    assert result.reason.startswith(
+        "parameter tare_sample=5.0 refused: pd3_driver has no parameter 'tare_sample'; it accepts baud_rate,")
+    sensor = sensors["pd3"]
+    start = len(sensor.messages)
     result = _set(graph, "pd3_driver", "frame_id", ParameterValue(type=string, string_value="pd3_link"))
     assert result.successful
-    changed_ns = time.time_ns()
-    sensor = sensors["pd3"]
-    sensor.send(60)
-    # Messages of earlier tests may still be in flight; those the driver read after the change
-    # are the ones stamped after it (see _messages_stamped_after).
-    assert {m.header.frame_id for m in _messages_stamped_after(sensor, changed_ns, 20)} == {"pd3_link"}
+    # Frames written after the reply are read after the change. They are picked by the index their
+    # values carry, not by stamp: a stamp follows the device counter, which lags the wall clock
+    # after the pauses this test's emulator makes between sends.
+    sent = {f.sequence % 20000 for f in sensor.send(60) if f.delivered}
+
+    def after_change() -> list[WrenchStamped]:
+        return [m for m in sensor.messages[start:] if sensor.ramp.index_of(m.wrench.torque.y) in sent]
+
+    wait_for(lambda: len(after_change()) >= 20, "20 messages of frames sent after the change")
+    assert {m.header.frame_id for m in after_change()} == {"pd3_link"}
     _set(graph, "pd3_driver", "frame_id", ParameterValue(type=string, string_value="load_cell"))
 
 
@@ -342,6 +360,85 @@ def test_a_bad_start_parameter_stops_the_node_with_a_reason(ros_env: dict[str, s
     )
     assert done.returncode == 2
     assert "codec='morse'" in done.stderr and "dle, hexline, csv" in done.stderr
+
+
+def _refusals(stderr: str, node: str) -> list[str]:
+    """The node's start-up refusal lines (Fast DDS may log lines of its own on stderr)."""
+    assert "Traceback" not in stderr, stderr
+    prefix = f"{node}: cannot start: "
+    return [line[len(prefix):] for line in stderr.splitlines() if line.startswith(prefix)]
+
+
+@pytest.mark.parametrize(
+    ("exe", "args", "expected"),
+    [
+        (
+            "pd3_driver",
+            ["sample_rate:=-1", "baud_rate:=abc", "sample_rat:=1.0"],
+            [
+                "parameter baud_rate='abc' refused: allowed is an integer",
+                "parameter sample_rate=-1.0 refused: allowed is 1..100000",
+                "parameter sample_rat=1.0 refused: pd3_driver has no parameter 'sample_rat'; it accepts "
+                "baud_rate, calibration_file, codec, diagnostics_period, frame_id, port, read_timeout, "
+                "reconnect_backoff_initial, reconnect_backoff_max, sample_rate, silence_timeout, "
+                "tare_on_start, tare_samples, time_source, transport, udp_host, udp_port",
+            ],
+        ),
+        (
+            "sensor_emulator",
+            ["sample_rate:=0", "seed:=1.5", "link:=serial"],
+            [
+                "parameter link='serial' refused: allowed is one of pty, udp",
+                "parameter sample_rate=0.0 refused: allowed is 1..20000",
+                "parameter seed=1.5 refused: allowed is an integer",
+            ],
+        ),
+        (
+            "micro_sensor_driver",
+            ["calibration_file:=BROKEN"],
+            ["calibration BROKEN: not valid YAML at line 2, column 12: mapping values are not allowed here"],
+        ),
+        (
+            "sensor_emulator",
+            ["link_path:=/nonexistent-folder/pty"],
+            ["parameter link_path='/nonexistent-folder/pty' refused: No such file or directory; allowed is "
+             "a path in an existing, writable folder"],
+        ),
+    ],
+)
+def test_bad_start_parameters_give_one_line_each_and_exit_2(
+    ros_env: dict[str, str], tmp_path: Path, exe: str, args: list[str], expected: list[str]
+) -> None:
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("sensor: x\nchannels: 3: 4\n")
+    overrides = [a.replace("BROKEN", str(broken)) for arg in args for a in ("-p", arg)]
+    done = subprocess.run(
+        [str(EXE / exe), "--ros-args", "-p", f"port:={tmp_path / 'none'}" if "driver" in exe else
+         f"link_path:={tmp_path / 'pty'}", *overrides],
+        capture_output=True, text=True, timeout=60, env=ros_env, check=False,
+    )
+    assert done.returncode == 2, done.stderr
+    assert sorted(_refusals(done.stderr, exe)) == sorted(e.replace("BROKEN", str(broken)) for e in expected)
+
+
+def test_an_integer_for_a_double_start_parameter_is_taken(graph: Graph, ros_env: dict[str, str],
+                                                          tmp_path: Path) -> None:
+    from rcl_interfaces.srv import GetParameters  # noqa: PLC0415
+
+    process = subprocess.Popen(
+        [str(EXE / "pd3_driver"), "--ros-args", "-r", "__ns:=/intrate", "-p", "sample_rate:=500",
+         "-p", "read_timeout:=1", "-p", f"port:={tmp_path / 'none'}"],
+        env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )
+    try:
+        reply = graph.call(GetParameters, "/intrate/pd3_driver/get_parameters",
+                           GetParameters.Request(names=["sample_rate", "read_timeout"]))
+        assert [(v.type, v.double_value) for v in reply.values] == [
+            (ParameterType.PARAMETER_DOUBLE, 500.0), (ParameterType.PARAMETER_DOUBLE, 1.0)]
+        assert process.poll() is None
+    finally:
+        process.terminate()
+        _reap(process)
 
 
 def test_emulator_executable_feeds_a_driver_over_udp(graph: Graph, ros_env: dict[str, str]) -> None:

@@ -14,7 +14,9 @@ alike:
 
 At start-up every refusal is collected (``errors``) and the node keeps the default, so that the
 entry helper can print them all, one line each, and exit 2. At run time a refusal is the
-SetParameters result and the last good value stays.
+SetParameters result, in the same words, and the last good value stays; a set of a read-only
+parameter or of one the node does not declare is refused in those words too (rclpy's own
+reasons name neither the value nor what is allowed, and for an undeclared name not even the name).
 """
 
 from __future__ import annotations
@@ -146,6 +148,19 @@ def _type_words(kind: Parameter.Type) -> str:
     }.get(kind, str(kind))
 
 
+class _Refused(Parameter):  # type: ignore[type-arg]
+    """A run-time set refused before rclpy's checks: it carries our reason to ``_validate``.
+
+    It stands in for the refused parameter as a no-op set of ``use_sim_time`` (declared on every
+    node, dynamic, set to its current value), so that rclpy's read-only, type, range and
+    undeclared checks, whose reasons are not ours, pass it on and ``_validate`` refuses it.
+    """
+
+    def __init__(self, carrier: Parameter[Any], reason: str) -> None:
+        super().__init__(carrier.name, value=carrier.value)
+        self.reason = reason
+
+
 class ParameterSet:
     """The declared parameters of a node and their current (last good) values.
 
@@ -160,8 +175,6 @@ class ParameterSet:
         self._node = node
         self.on_change: Callable[[str, Any], None] | None = None
         self.errors: list[str] = []
-        # Refusals decided before rclpy's own type and range checks run (see _before_set).
-        self._pending: dict[str, str] = {}
         overrides: dict[str, Parameter[Any]] = getattr(node, "_parameter_overrides", {})
         for spec in specs:
             if spec.name in overrides:
@@ -186,9 +199,7 @@ class ParameterSet:
                          if name not in self._specs and name not in _BUILT_IN
                          and not name.startswith("qos_overrides."))
         for name in unknown:
-            self.errors.append(
-                f"parameter {name}={overrides[name].value!r} refused: {node.get_name()} has no parameter "
-                f"{name!r}; it accepts {', '.join(sorted(self._specs))}")
+            self.errors.append(self._unknown(name, overrides[name].value))
         if self.errors and not collect_errors:
             raise StartupError(*self.errors)
 
@@ -196,33 +207,50 @@ class ParameterSet:
         return self.values[name]
 
     def _before_set(self, parameters: list[Parameter[Any]]) -> list[Parameter[Any]]:
-        """Coerce integers for doubles; turn any other refusal into the current value plus a
-        pending reason, so that the reason given is ours, naming the parameter, not rclpy's
-        stock type or range message."""
+        """Coerce integers for doubles; turn any other refusal into a ``_Refused`` carrying our
+        reason, naming the parameter, the value and what is allowed."""
         out: list[Parameter[Any]] = []
         for parameter in parameters:
             spec = self._specs.get(parameter.name)
             if spec is None:
-                out.append(parameter)
+                if self._node.has_parameter(parameter.name) or parameter.name in _BUILT_IN:
+                    out.append(parameter)  # declared by rclpy itself: its rules
+                else:
+                    out.append(self._refused(parameter, self._unknown(parameter.name, parameter.value)))
                 continue
             value = spec.coerce(parameter.value)
             reason = spec.refusal(value)
-            if reason is not None:
-                self._pending[spec.name] = reason
-                value = self.values[spec.name]
-            out.append(Parameter(spec.name, value=value))
+            if reason is None and spec.read_only:
+                reason = (f"parameter {spec.name}={value!r} refused: allowed only at start-up, it is "
+                          f"read-only (--ros-args -p {spec.name}:=...)")
+            if reason is None:
+                out.append(Parameter(spec.name, value=value))
+            else:
+                out.append(self._refused(parameter, reason))
         return out
 
+    def _refused(self, parameter: Parameter[Any], reason: str) -> Parameter[Any]:
+        if self._node.has_parameter("use_sim_time"):
+            return _Refused(self._node.get_parameter("use_sim_time"), reason)
+        spec = self._specs.get(parameter.name)
+        if spec is not None and not spec.read_only:  # a no-op set of the parameter itself
+            return _Refused(Parameter(spec.name, value=self.values[spec.name]), reason)
+        return parameter  # nothing to carry the reason: rclpy refuses it in its own words
+
+    def _unknown(self, name: str, value: Any) -> str:
+        return (f"parameter {name}={value!r} refused: {self._node.get_name()} has no parameter "
+                f"{name!r}; it accepts {', '.join(sorted(self._specs))}")
+
     def _validate(self, parameters: list[Parameter[Any]]) -> SetParametersResult:
+        refused = [parameter.reason for parameter in parameters if isinstance(parameter, _Refused)]
+        if refused:
+            return SetParametersResult(successful=False, reason="; ".join(refused))
         for parameter in parameters:
             if parameter.type_ == Parameter.Type.NOT_SET:  # declared by type, no override
                 continue
-            reason = self._pending.pop(parameter.name, None)
             spec = self._specs.get(parameter.name)
-            if reason is None and spec is not None:
-                reason = spec.refusal(parameter.value)
+            reason = None if spec is None else spec.refusal(parameter.value)
             if reason is not None:
-                self._pending.clear()
                 return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
