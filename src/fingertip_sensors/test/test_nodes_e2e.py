@@ -394,6 +394,11 @@ def _refusals(stderr: str, node: str) -> list[str]:
             ],
         ),
         (
+            "pd3_driver",
+            ["reconnect_backoff_initial:=5", "reconnect_backoff_max:=1"],
+            ["parameter reconnect_backoff_initial=5.0 refused: allowed is <= reconnect_backoff_max=1.0"],
+        ),
+        (
             "micro_sensor_driver",
             ["calibration_file:=BROKEN"],
             ["calibration BROKEN: not valid YAML at line 2, column 12: mapping values are not allowed here"],

@@ -126,8 +126,8 @@ class DriverNode(Node):
         p = self.params
         if p["reconnect_backoff_initial"] > p["reconnect_backoff_max"]:
             raise StartupError(
-                f"parameter reconnect_backoff_initial={p['reconnect_backoff_initial']} exceeds "
-                f"reconnect_backoff_max={p['reconnect_backoff_max']}; allowed is initial <= max"
+                f"parameter reconnect_backoff_initial={p['reconnect_backoff_initial']!r} refused: allowed is "
+                f"<= reconnect_backoff_max={p['reconnect_backoff_max']!r}"
             )
         try:
             self.calibration: Calibration = load_calibration(p["calibration_file"])
@@ -136,7 +136,7 @@ class DriverNode(Node):
         try:
             check_fits(p["codec"], self.calibration.adc_range)
         except ValueError as error:
-            raise StartupError(f"parameter codec={p['codec']!r}: {error}") from error
+            raise StartupError(f"parameter codec={p['codec']!r} refused: {error}") from error
         self._fields: Sequence[str] = self.calibration.outputs
         self._cdr = WrenchCdr(p["frame_id"], self._fields)
         self.params.on_change = self._on_parameter
