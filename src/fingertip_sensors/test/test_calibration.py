@@ -122,6 +122,25 @@ def test_unreadable_file_is_named(tmp_path: Path) -> None:
         load_calibration(tmp_path / "list.yaml")
 
 
+def test_a_yaml_syntax_error_is_one_line_naming_file_line_and_column(tmp_path: Path) -> None:
+    path = tmp_path / "broken.yaml"
+    path.write_text("sensor: x\nchannels: 3\noutputs: [force.x, force.z\nmatrix: [[1, 0, 0]]\n")
+    with pytest.raises(CalibrationError) as caught:
+        load_calibration(path)
+    assert str(caught.value) == (
+        f"calibration {path}: not valid YAML at line 4, column 7: expected ',' or ']', but got ':' "
+        "(while parsing a flow sequence begun at line 3, column 10)")
+    path.write_text("sensor: x\n  channels: 3\n")
+    one_line = r"^[^\n]*at line 2, column 11: mapping values are not allowed here$"
+    with pytest.raises(CalibrationError, match=one_line):
+        load_calibration(path)
+    path.write_bytes(b"\xff\xfe")
+    with pytest.raises(CalibrationError, match=r"^[^\n]*cannot be read: not UTF-8 text"):
+        load_calibration(path)
+    with pytest.raises(CalibrationError, match=r"cannot be read: Is a directory$"):
+        load_calibration(tmp_path)
+
+
 def test_shipped_files_describe_their_sensors() -> None:
     pd3 = load_calibration(CONFIG / "pd3.yaml")
     micro = load_calibration(CONFIG / "micro_sensor.yaml")
@@ -196,3 +215,12 @@ def test_the_fused_converter_of_the_shipped_files(name: str) -> None:
             diagonal.to_si(counts),
             diagonal.saturated(counts, diagonal.to_si(counts)),
         )
+
+
+def test_the_fused_converter_judges_clipping_on_the_raw_counts() -> None:
+    doc = _doc(scale=None, matrix=[[0.0, 0.0, 0.0]], offset=[0.0, 0.0, 3.0], channels=3, rated=[1.0])
+    doc["outputs"] = ["force.x"]
+    cal = calibration_from_dict(doc)
+    counts = [0, 0, cal.adc_range[0] + 3]  # inside the A/D range, at its edge once the offset is off
+    values, saturated = cal.converter()(counts, None)
+    assert saturated == cal.saturated(counts, values) is False

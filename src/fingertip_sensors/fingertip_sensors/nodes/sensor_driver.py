@@ -126,8 +126,8 @@ class DriverNode(Node):
         p = self.params
         if p["reconnect_backoff_initial"] > p["reconnect_backoff_max"]:
             raise StartupError(
-                f"parameter reconnect_backoff_initial={p['reconnect_backoff_initial']} exceeds "
-                f"reconnect_backoff_max={p['reconnect_backoff_max']}; allowed is initial <= max"
+                f"parameter reconnect_backoff_initial={p['reconnect_backoff_initial']!r} refused: allowed is "
+                f"<= reconnect_backoff_max={p['reconnect_backoff_max']!r}"
             )
         try:
             self.calibration: Calibration = load_calibration(p["calibration_file"])
@@ -136,7 +136,7 @@ class DriverNode(Node):
         try:
             check_fits(p["codec"], self.calibration.adc_range)
         except ValueError as error:
-            raise StartupError(f"parameter codec={p['codec']!r}: {error}") from error
+            raise StartupError(f"parameter codec={p['codec']!r} refused: {error}") from error
         self._fields: Sequence[str] = self.calibration.outputs
         self._cdr = WrenchCdr(p["frame_id"], self._fields)
         self.params.on_change = self._on_parameter
@@ -221,6 +221,9 @@ class DriverNode(Node):
         logger = self.get_logger()
         if state is LinkState.CONNECTED:
             logger.info(f"link {state.value}: {reason}")
+        elif state is LinkState.OPENED:
+            # Throttled too: a mute device is reopened after every silence timeout.
+            logger.info(f"link {state.value}: {reason}", throttle_duration_sec=5.0)
         elif state is not LinkState.STOPPED:
             # Throttled: a retry loop while unplugged would otherwise flood the log.
             logger.warning(f"link {state.value}: {reason}; retrying", throttle_duration_sec=5.0)
@@ -229,7 +232,9 @@ class DriverNode(Node):
         samples = int(self.params["tare_samples"])
         if self.driver.stats().state is not LinkState.CONNECTED:
             response.success = False
-            response.message = f"not taring: the link is {self.driver.stats().state.value}"
+            response.message = (
+                f"not taring: the link is {self.driver.stats().state.value} (no valid frames coming in)"
+            )
             return response
         self.driver.tare.start(samples)
         timeout = 2.0 * samples / self.params["sample_rate"] + 1.0
