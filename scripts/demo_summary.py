@@ -1,4 +1,4 @@
-"""Check and summarise what scripts/demo produced; exit 1 if any stage disagrees with its source."""
+"""Check and summarise what scripts/plumbing produced; exit 1 if any stage disagrees with its source."""
 
 from __future__ import annotations
 

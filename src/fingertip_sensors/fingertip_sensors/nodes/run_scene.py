@@ -38,8 +38,8 @@ from pathlib import Path
 from typing import IO, Any
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
-from fingertip_model.ros.qos import EVENTS
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from fingertip_model.ros.qos import EVENTS, LATCHED
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
@@ -89,6 +89,7 @@ class Capture:
         self.model_micro: list[list[float | None]] = []
         self.model_load: list[list[float | None]] = []
         self.connected: set[str] = set()
+        self.detector_state: dict[str, str] = {}
 
 
 class RunnerNode(Node):
@@ -107,6 +108,7 @@ class RunnerNode(Node):
             WrenchStamped, topics.MODEL_LOAD_CELL, lambda m: self._on_model(m, "model_load"), _RECEIVE_QOS
         )
         self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics, 10)
+        self.create_subscription(DiagnosticStatus, topics.SLIP_STATE, self._on_state, LATCHED)
 
     def _on_warning(self, msg: SlipWarning) -> None:
         cap = self.capture
@@ -156,13 +158,20 @@ class RunnerNode(Node):
             with cap.lock:
                 getattr(cap, field).append([_stamp(msg.header), _num(f.x), _num(f.z)])
 
+    def _on_state(self, msg: DiagnosticStatus) -> None:
+        cap = self.capture
+        if cap is not None:
+            with cap.lock:
+                cap.detector_state = {kv.key: kv.value for kv in msg.values}
+
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         cap = self.capture
         if cap is None:
             return
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
-            if values.get("connection") == "connected":
+            # "opened": the link is open but the emulator is still silent, as it is until the start.
+            if values.get("connection") in ("opened", "connected"):
                 cap.connected.add(status.name.split(":")[0].lstrip("/"))
 
     def call(self, client: Any, request: Any, timeout: float) -> Any:
@@ -445,6 +454,7 @@ class Session:
                     "micro": list(capture.model_micro),
                     "load": list(capture.model_load),
                 },
+                "detector_state": dict(capture.detector_state),
                 "ok": ok and not self.problems,
                 "problems": self.problems,
                 "wall_s": round(time.monotonic() - started, 3),

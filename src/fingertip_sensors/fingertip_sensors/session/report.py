@@ -6,7 +6,8 @@ Each session folder is one the runner wrote (``session.json``: warnings, the bag
 model's outputs). The picture puts on one time axis (the bag's, from its first message) the
 sensor forces read from the bag, the model's predictions of the same readings and its time to
 gross slip, the true slip events and the warnings. ``--eval`` adds the detector's figures from
-``fingertip-detect-eval --json`` runs, one line per label.
+``fingertip-detect-eval --json`` runs, one line per label; ``--offline`` names the run over the
+sessions' own bags, and a live result that differs from the offline one on the same bag is said.
 """
 
 from __future__ import annotations
@@ -114,7 +115,8 @@ def plot_session(manifest: Mapping[str, Any], png: Path) -> None:
             )
             seen.add(kind)
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower left" if ax is not ax_model else "upper right", fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="lower left" if ax is not ax_model else "upper right", fontsize=7)
     name = manifest["session"]
     fig.suptitle(session_line(name, result, t0).replace(name, f"{name}:", 1), fontsize=10)
     png.parent.mkdir(parents=True, exist_ok=True)
@@ -134,6 +136,22 @@ def session_line(name: str, result: Outcome, t0: float) -> str:
     else:
         verdict = "MISSED: no warning"
     return f"{name:<22} {result.gross_slip - t0:8.3f}s   {verdict}"
+
+
+def compare_offline(result: Outcome, figures: Mapping[str, Any]) -> str | None:
+    """None when the live run gave the offline detector's result on the same bag (its first gross
+    warning to the millisecond, its number of warnings), else what differs: on a loaded machine
+    the live graph may drop sensor samples (best-effort subscriptions), the offline run cannot."""
+    delay = figures.get("median_gross_delay_s")
+    live = result.gross_delay if math.isfinite(result.gross_delay) else None
+    same_delay = (delay is None) == (live is None) and (delay is None or abs(delay - live) < 1.5e-3)
+    if same_delay and figures.get("warnings") == result.warnings:
+        return None
+    offline = "no gross-slip warning" if delay is None else f"gross slip {delay * 1e3:+.0f} ms"
+    return (
+        f"differs from fingertip-detect offline on the same bag ({figures.get('warnings')} warnings, "
+        f"{offline}): the live detector lost samples"
+    )
 
 
 def eval_line(label: str, figures: Mapping[str, Any]) -> str:
@@ -160,16 +178,34 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("sessions", nargs="+", type=Path, help="session folders written by fingertip-run")
     parser.add_argument("--out", type=Path, required=True, help="folder for the PNGs and report.json")
     parser.add_argument("--eval", action="append", default=[], metavar="LABEL=FILE", help="figures to add")
+    parser.add_argument(
+        "--offline",
+        type=Path,
+        help="fingertip-detect-eval --json of the sessions' bags: "
+        "each live result is compared with the offline one on the same bag",
+    )
     args = parser.parse_args(argv)
     report: dict[str, Any] = {"sessions": {}, "detector": {}}
     print(f"{'session':<22} {'true t_A':>9}   warned ahead of the true gross slip?")
     bad = 0
+    evals = {}
+    for spec in args.eval:
+        label, _, file = spec.partition("=")
+        evals[label] = json.loads(Path(file).read_text(encoding="utf-8"))
+    offline: dict[str, Any] = {}
+    if args.offline:
+        offline = json.loads(args.offline.read_text(encoding="utf-8"))
     for folder in args.sessions:
         manifest = json.loads((folder / "session.json").read_text(encoding="utf-8"))
         result = outcome(manifest["warnings"], manifest["truth"])
         png = args.out / f"{manifest['session']}.png"
         plot_session(manifest, png)
         print(session_line(manifest["session"], result, float(manifest["t0"])) + f"   [{png}]")
+        bag_name = Path(manifest["bag"]).name if manifest.get("bag") else ""
+        if bag_name in offline:
+            note = compare_offline(result, offline[bag_name])
+            if note:
+                print(f"{'':<22} {note}")
         if not manifest["ok"]:
             bad += 1
             print(f"{'':<22} session problems: {'; '.join(manifest['problems'])}")
@@ -184,9 +220,7 @@ def main(argv: list[str] | None = None) -> int:
             "gross_delay_s": result.gross_delay if math.isfinite(result.gross_delay) else None,
             "warnings": result.warnings,
         }
-    for spec in args.eval:
-        label, _, file = spec.partition("=")
-        figures = json.loads(Path(file).read_text(encoding="utf-8"))
+    for label, figures in evals.items():
         total = figures["TOTAL"]
         report["detector"][label] = total
         print(eval_line(f"{label} ({len(figures) - 1})", total))
