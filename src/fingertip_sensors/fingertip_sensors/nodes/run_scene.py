@@ -50,8 +50,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from fingertip_model import topics
-from fingertip_msgs.msg import ContactSummary, SlipEvent, SlipWarning
+from fingertip_msgs.msg import ContactSummary, SlipWarning
 from fingertip_sensors.bags.reader import BagError, open_bag
+from fingertip_sensors.bags.typestore import interface_dirs, make_typestore, register_bag_types
 from fingertip_sensors.session.checks import check_plan, find_executable
 from fingertip_sensors.session.outcome import describe_warning, outcome
 from fingertip_sensors.session.plan import NodeLaunch, SessionPlan, fingertip_yaml, plan_session
@@ -74,6 +75,23 @@ def _num(value: float) -> float | None:
 
 class SessionError(RuntimeError):
     pass
+
+
+def _bag_truth(path: Path) -> tuple[float, list[dict[str, Any]]]:
+    """The bag's first stamp [s] (the session's time origin) and its true slip events."""
+    name = topics.absolute(topics.GROUND_TRUTH)
+    with open_bag(path) as bag:
+        t0 = bag.start_ns * 1e-9
+        if name not in bag.topics:
+            return t0, []
+        store = make_typestore(interface_dirs())
+        register_bag_types(store, bag)
+        msgtype = bag.topics[name].msgtype
+        events = []
+        for m in bag.messages([name]):
+            e = store.deserialize_cdr(m.data, msgtype)
+            events.append({"stamp": _stamp(e.header), "kind": int(e.kind), "cantilever": int(e.cantilever)})
+    return t0, events
 
 
 class Capture:
@@ -99,7 +117,6 @@ class RunnerNode(Node):
         super().__init__("run_scene", context=context)
         self.capture: Capture | None = None
         self.create_subscription(SlipWarning, topics.SLIP_WARNING, self._on_warning, EVENTS)
-        self.create_subscription(SlipEvent, topics.GROUND_TRUTH, self._on_truth, EVENTS)
         self.create_subscription(ContactSummary, topics.CONTACT, self._on_contact, _RECEIVE_QOS)
         self.create_subscription(
             WrenchStamped, topics.MODEL_MICRO_SENSOR, lambda m: self._on_model(m, "model_micro"), _RECEIVE_QOS
@@ -125,16 +142,6 @@ class RunnerNode(Node):
         with cap.lock:
             cap.warnings.append(w)
         cap.print("  warning " + describe_warning(w, cap.t0))
-
-    def _on_truth(self, msg: SlipEvent) -> None:
-        cap = self.capture
-        if cap is None:
-            return
-        e = {"stamp": _stamp(msg.header), "kind": int(msg.kind), "cantilever": int(msg.cantilever)}
-        with cap.lock:
-            cap.truth.append(e)
-        if e["kind"] == SlipEvent.KIND_GROSS_SLIP:
-            cap.print(f"  truth   t={e['stamp'] - cap.t0:7.3f} s  GROSS_SLIP (the bag's ground truth)")
 
     def _on_contact(self, msg: ContactSummary) -> None:
         cap = self.capture
@@ -280,6 +287,7 @@ class Session:
         self.stop = stop
         self.children: list[Child] = []
         self.problems: list[str] = []
+        self.phases: dict[str, float] = {}  # seconds from the session's start: where its time went
 
     def _header(self) -> None:
         p, run = self.plan, self.plan.run
@@ -339,7 +347,7 @@ class Session:
         played = (launch.parameter("topics") or "[]").strip("[]").split(",")
         deadline = time.monotonic() + 20.0
         for topic in played:
-            need = wanted.get(topic, 0) + (1 if topic == topics.absolute(topics.GROUND_TRUTH) else 0)
+            need = wanted.get(topic, 0)
             while time.monotonic() < deadline and (
                 self.runner.count_subscribers(topic) < need or self.runner.count_publishers(topic) < 1
             ):
@@ -388,20 +396,23 @@ class Session:
         t0 = time.time()
         bag_path = plan.run.source.bag
         replay = plan.node("bag_replay")
+        truth: list[dict[str, Any]] = []
         if replay is not None:
             try:
-                with open_bag(replay.parameter("bag") or "") as bag:
-                    t0 = bag.start_ns * 1e-9
+                t0, truth = _bag_truth(Path(replay.parameter("bag") or ""))
             except BagError as error:
                 raise SessionError(str(error)) from error
         capture = Capture(t0, self.print)
+        capture.truth = truth
         self.runner.capture = capture
         self._header()
         started = time.monotonic()
+        started_at = time.time()
         ok = True
         try:
             # The replay starts paused with the rest, so that its discovery overlaps their start-up.
             self._wait_ready([self._start(n) for n in plan.nodes])
+            self.phases["up"] = time.monotonic() - started
             if plan.synchronised_start:
                 self._synchronised_start()
                 capture.t0 = time.time()
@@ -410,12 +421,14 @@ class Session:
                 self._wait_subscribers(replay)
                 source = next(c for c in self.children if c.launch is replay)
                 self._resume_replay(source)
+            self.phases["playing"] = time.monotonic() - started
             self.print(
                 f"   all {len(plan.nodes)} nodes up after {time.monotonic() - started:.1f} s"
                 + ("; playing the bag" if replay is not None else "; running")
             )
             t_run = time.monotonic()
             self._wait_end(source, t_run)
+            self.phases["source_ended"] = time.monotonic() - started
         except SessionError as error:
             ok = False
             self.problems.append(str(error))
@@ -424,6 +437,7 @@ class Session:
             self.runner.capture = None
             order = sorted(self.children, key=lambda c: c.launch.role != "source")
             _stop(order)
+            self.phases["stopped"] = time.monotonic() - started
         for c in self.children:
             # A node that had to be stopped harder than SIGINT, or ended with an error, is reported.
             if c.ended_by in ("SIGTERM", "SIGKILL"):
@@ -458,6 +472,8 @@ class Session:
                 "ok": ok and not self.problems,
                 "problems": self.problems,
                 "wall_s": round(time.monotonic() - started, 3),
+                "wall_clock": [started_at, time.time()],
+                "phases_s": {k: round(v, 3) for k, v in self.phases.items()},
             }
         n = len(manifest["warnings"])
         self.print(
@@ -491,7 +507,12 @@ class Session:
 
 
 def prepare(
-    files: Sequence[str], *, out: Path | None, duration: float | None, without: Sequence[str]
+    files: Sequence[str],
+    *,
+    out: Path | None,
+    duration: float | None,
+    without: Sequence[str],
+    rate: float | None = None,
 ) -> list[SessionPlan]:
     """Read, plan and check every run file; RunFileError with one line per refusal."""
     plans: list[SessionPlan] = []
@@ -500,7 +521,7 @@ def prepare(
     for name in files:
         try:
             run = load_run_file(resolve_run_file(name))
-            run = _override(run, duration, without)
+            run = _override(run, duration, without, rate)
             if run.session in names:
                 raise RunFileError(
                     f"run file {name!r}: key 'session' = {run.session!r} is used by another "
@@ -521,8 +542,12 @@ def prepare(
     return plans
 
 
-def _override(run: RunFile, duration: float | None, without: Sequence[str]) -> RunFile:
+def _override(run: RunFile, duration: float | None, without: Sequence[str], rate: float | None) -> RunFile:
     changes: dict[str, Any] = {output: None for output in without}
+    if rate is not None and run.source.kind == "bag":
+        if not 0.001 <= rate <= 1000.0:
+            raise RunFileError(f"option --rate {rate!r}: must be in 0.001..1000")
+        changes["source"] = replace(run.source, rate=rate)
     if duration is not None:
         changes["duration"] = duration
     return replace(run, **changes) if changes else run
@@ -611,6 +636,7 @@ def cli(argv: list[str] | None = None) -> int:
         "file's output, else out/sessions/<session>)",
     )
     parser.add_argument("--duration", type=float, help="run each session this long [s] (overrides the files)")
+    parser.add_argument("--rate", type=float, help="replay bags at this speed factor (overrides source.rate)")
     parser.add_argument(
         "--without",
         action="append",
@@ -628,7 +654,9 @@ def cli(argv: list[str] | None = None) -> int:
         return 0
     args = parser.parse_args(argv)
     try:
-        plans = prepare(args.files, out=args.out, duration=args.duration, without=args.without)
+        plans = prepare(
+            args.files, out=args.out, duration=args.duration, without=args.without, rate=args.rate
+        )
     except RunFileError as error:
         for line in str(error).splitlines():
             print(f"fingertip-run: cannot start: {line}", file=sys.stderr)

@@ -190,6 +190,10 @@ def plan_session(run: RunFile, out_dir: Path, *, cwd: Path | None = None) -> Ses
                         ("link_path", str(link)),
                         ("source", "model"),
                         ("model_scene", scene_arg),
+                        # A/D noise as a real sensor has: a noiseless plateau repeats one reading,
+                        # which the detector takes for an axis pinned at its range (saturated).
+                        ("noise_counts", "2.0"),
+                        ("seed", str(1 + len(nodes))),
                         ("silent", "true"),
                     ),
                 )
@@ -284,6 +288,15 @@ def plan_session(run: RunFile, out_dir: Path, *, cwd: Path | None = None) -> Ses
             micro=use_micro, load=use_load
         )
         can, cannot = tuple(can_l), tuple(cannot_l)
+        # What the missing sensor takes away, kind by kind, against the detector on both sensors.
+        full, _ = SlipDetector(tip or fingertip_of(scene), config).capabilities(micro=True, load=True)
+        now = {entry.split(" ")[0]: entry for entry in can}
+        missing = [s for s in ("micro_sensor", "load_cell") if s not in sensors]
+        for entry in full:
+            kind = entry.split(" ")[0]
+            if now.get(kind) != entry:
+                rest = now.get(kind, "nothing")
+                cannot += (f"without {' and '.join(missing)}: {kind} only as {rest} (both sensors: {entry})",)
         nodes.append(
             NodeLaunch(
                 "slip_detector",
@@ -364,9 +377,9 @@ def plan_session(run: RunFile, out_dir: Path, *, cwd: Path | None = None) -> Ses
     if src.kind == "bag":
         assert src.bag is not None
         consumed = {t for n in nodes for t in n.inputs}
-        wanted = [t for t in (stage, *sensor_topics) if t in consumed]
-        # The runner prints the bag's true slip events as they arrive, so they are always played.
-        wanted.append(topics.absolute(topics.GROUND_TRUTH))
+        # Only what someone in the session reads (the runner reads the bag's truth from the file).
+        truth = topics.absolute(topics.GROUND_TRUTH)
+        wanted = [t for t in (stage, *sensor_topics, truth) if t in consumed]
         params_r = (
             ("bag", str(_abs(src.bag, cwd))),
             ("rate", _float(src.rate)),
