@@ -839,3 +839,77 @@ class OnlineStepper:
         self.solves += solves
         self._steps += n_steps
         return rec
+
+    # -- a given state (the online node: look-ahead copies, depth and mu changes) -----------
+    def set_state(
+        self, position: npt.ArrayLike, velocity: npt.ArrayLike, *, time: float, base_position: float,
+        base_velocity: float, slip_direction: npt.ArrayLike | None = None,
+        first_slip_time: npt.ArrayLike | None = None, friction: npt.ArrayLike | None = None,
+    ) -> None:
+        """Put the chain in a given state at ``time``, as if it had been stepped there.
+
+        ``position``/``velocity``: displacements X [m] and rates [m/s] of the n ends;
+        ``slip_direction``: the stick/slip partition (-1/+1 slipping towards -x/+x, 0 sticking;
+        None: all sticking), which the next step starts from: it picks mu_s or mu_k and warm
+        starts the pivoting, whose result does not depend on it otherwise;
+        ``first_slip_time`` [s]: the record that ``first_slip_time`` and ``gross_slip_time``
+        continue (None: no end has slipped yet); ``friction`` [N]: what ``friction`` reports until
+        the next step (None: zeros). The energy flows are kept. A stepper of another dt takes
+        the state of this one exactly, which is what a coarse look-ahead copy needs.
+        """
+        n = self.n
+        f64 = np.float64
+
+        def column(name: str, value: npt.ArrayLike | None, fill: float) -> FloatArray:
+            a = np.full(n, fill) if value is None else np.asarray(value, dtype=f64)
+            if a.shape != (n,):
+                raise ValueError(f"{name}: got shape {a.shape}; allowed: ({n},), one value per end")
+            return a
+
+        x_u = column("position", position, 0.0)
+        x_v = column("velocity", velocity, 0.0)
+        first = column("first_slip_time", first_slip_time, math.nan)
+        fric = column("friction", friction, 0.0)
+        for name, values in (("position", x_u), ("velocity", x_v), ("friction", fric)):
+            if not np.all(np.isfinite(values)):
+                raise ValueError(f"{name}: got a non-finite value; allowed: finite numbers")
+        if not all(math.isfinite(v) for v in (time, base_position, base_velocity)):
+            raise ValueError(f"time, base_position, base_velocity = {time!r}, {base_position!r}, "
+                             f"{base_velocity!r}: must be finite")
+        st = (np.zeros(n, dtype=np.int64) if slip_direction is None
+              else np.asarray(slip_direction, dtype=np.int64))
+        if st.shape != (n,) or not np.all(np.abs(st) <= 1):
+            raise ValueError(f"slip_direction: got {st!r}; allowed: ({n},) values in -1, 0, +1")
+        x, par, work, sc = self._x, self._par, self._work, self._sc
+        x[:, _X_U] = x_u
+        x[:, _X_V] = x_v
+        x[:, _X_F] = fric
+        x[:, _X_FIRST] = first
+        self._state[_I_ST] = st
+        self._state[_I_VIOL] = 0
+        # The limits and Thomas factors of this partition, as _solve_segment forms them (the
+        # common step reuses them without refactoring).
+        rho = np.where(st == 0, par[:, _P_RS], par[:, _P_RK])
+        work[:, _W_RHO] = rho
+        work[:, _W_RSIG] = rho * st
+        work[:, _W_G] = 0.0
+        work[:, _W_E] = 0.0
+        work[:, _W_CP] = 0.0
+        cp_prev = 0.0
+        for i in np.flatnonzero(st != 0):
+            a = par[i - 1, _P_OFF] if (i > 0 and st[i - 1] != 0) else 0.0
+            c = par[i, _P_OFF] if (i < n - 1 and st[i + 1] != 0) else 0.0
+            den = par[i, _P_DIAG] - a * cp_prev if a != 0.0 else par[i, _P_DIAG]
+            g = 1.0 / den
+            work[i, _W_G] = g
+            work[i, _W_E] = a * g
+            work[i, _W_CP] = c * g
+            cp_prev = c * g
+        sc[_S_RMAX] = max(0.0, float(np.max(rho)))
+        unslipped = int(np.count_nonzero(np.isnan(first)))
+        self._isc[_K_UNSLIPPED] = unslipped
+        sc[_S_GROSS] = math.nan if unslipped else float(np.max(first))
+        sc[_S_S1] = float(base_position)
+        sc[_S_SD1] = float(base_velocity)
+        self._t0 = float(time)
+        self._steps = 0
