@@ -21,6 +21,7 @@ setup(
         "console_scripts": [
             "fingertip-sim = fingertip_model.cli:main",
             "fingertip-bench = fingertip_model.benchmark.__main__:main",
+            "model_node = fingertip_model.nodes.model_node:main",
         ],
     },
 )

@@ -50,8 +50,9 @@ chain is in the state it would have reached had mu been known all along; carried
 stick state would release its excess strain at once, a slip the motion never caused. (A run longer
 than that, or one whose mu was known before, carries the state over.) The stroke then running is
 not a prediction (its slips are in the past, or due to the change), so its events are not
-reported; the next stroke's are. A later change of mu by more than the caller's tolerance carries
-the state over.
+reported; the next stroke's are. ``set_mu`` applies any later change at once, carrying the state
+over; ``propose_mu`` (an estimate) holds a later change back to the next stroke, when the contact
+sticks again, so that a stroke and its prediction run on one mu.
 
 Look-ahead (``predict``): a copy of the chain with a coarse step ``prediction_dt`` (theta = 1, so
 stable at any step), started from the present state, with the ends that already slipped in this
@@ -293,6 +294,8 @@ class OnlineModel:
         self._centre_stuck = True
         self._new_stroke_record()
         self._predicted = math.nan  # absolute model time of the predicted gross slip [s]
+        self._proposed: tuple[float, float] | None = None  # an estimate for the next stroke
+        self._proposed_tolerance = MU_TOLERANCE
         # Every accepted sample since the epoch, kept while mu has been unknown since then.
         self._history: list[tuple[int, float, float]] | None = [] if self._mu is None else None
 
@@ -619,6 +622,21 @@ class OnlineModel:
             self._rederive(self._chain_depth)
         return True
 
+    def propose_mu(self, mu: tuple[float, float] | None, *, tolerance: float = MU_TOLERANCE) -> bool:
+        """An estimate of mu (None: none yet). While mu is unknown it is applied at once (and the run
+        replayed, see ``set_mu``); later estimates wait for the next stroke, the contact sticking
+        again, so that one stroke and its prediction run on one mu: a refined limit applied while
+        the ends slide at the old one would make them stick or slip for no cause in the motion.
+        Returns whether it was applied now."""
+        if mu is None:
+            return False
+        if self._mu is None:
+            self._proposed = None
+            return self.set_mu(mu)
+        self._proposed = self._checked_mu(mu)
+        self._proposed_tolerance = tolerance
+        return False
+
     def _replay(self, mu: tuple[float, float], history: list[tuple[int, float, float]]) -> None:
         """mu became known: run the samples since the epoch again with it, so that the chain is in
         the state it would have reached had mu been known all along (carrying a stick state over to
@@ -671,6 +689,9 @@ class OnlineModel:
     def _restart_stroke(self) -> None:
         """The contact sticks again: the first-slip record starts over (edge ends that carry no
         load and are sliding now count as slipped, so that they cannot hold back gross slip)."""
+        if self._proposed is not None:
+            proposed, self._proposed = self._proposed, None
+            self.set_mu(proposed, tolerance=self._proposed_tolerance)
         stepper = self._stepper
         assert stepper is not None
         first = np.full(stepper.n, np.nan)

@@ -224,6 +224,25 @@ def test_unknown_mu_predicts_nothing_until_known() -> None:
     assert model.in_gross_slip and model.contact().time_to_gross_slip == 0.0
 
 
+def test_an_estimate_waits_for_the_next_stroke() -> None:
+    times = np.arange(0, 601) * 0.01
+    positions = np.interp(times, STOP_REVERSE_T, STOP_REVERSE_S)
+    model = OnlineModel(PAPER, mu=None)
+    events = []
+    applied_at = None
+    for t, s in zip(times, positions, strict=True):
+        events += model.feed(EPOCH + round(t * 1e9), float(s), 0.002).events
+        if t == pytest.approx(2.2):
+            assert model.propose_mu(MU) and model.mu == MU and model.stats.replays == 1
+        if t == pytest.approx(2.3):
+            assert not model.propose_mu((MU[0] * 1.02, MU[1] * 1.02))
+            assert model.mu == MU  # held back: the ends are sliding at the old limit
+        if applied_at is None and model.mu not in (None, MU):
+            applied_at = t
+    assert applied_at == pytest.approx(2.51)  # the first sample at which the contact sticks again
+    assert all(e.time > 2.51 for e in events) and events  # the next stroke's slips are predictions
+
+
 def test_look_ahead_predicts_the_gross_slip_time() -> None:
     model = OnlineModel(PAPER, mu=MU)
     times = np.arange(0, 101) * 0.01

@@ -1,0 +1,1 @@
+"""The ROS nodes of fingertip_model: thin wiring of topics, parameters and services over the pure cores."""
