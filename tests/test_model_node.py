@@ -332,8 +332,11 @@ def test_mu_auto_recovers_mu_from_the_bag(model_node: Any) -> None:
     bag = ROOT / "bags/paper"
     node = model_node("-p", "mu:=auto", "-p", "use_sim_time:=true")
     node.prime()
+    # Half speed: the load cell comes at 1 kHz to a best-effort subscription, and a node starved of
+    # CPU by a busy machine loses what its queue cannot hold (which the test cannot tell from a
+    # fault); at half speed there is room.
     proc = _replay(node, bag, ["/fingertip/stage/position", "/fingertip/load_cell/wrench"],
-                   "-p", "clock:=per_message")
+                   "-p", "clock:=per_message", "-p", "rate:=0.5")
     assert proc.returncode == 0, proc.stderr
     _, _, start = _bag_stage(bag)
     wait_for(lambda: node.diagnostic("mu_source") == "sliding", "a sliding mu estimate", 30)

@@ -66,7 +66,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Final, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -109,8 +109,11 @@ STICK_MU: Final = 1e3
 # A new mu re-derives the chain only when it differs by more than this (relative): an estimate
 # that moves in its fourth digit would otherwise rebuild the chain at every load-cell block.
 MU_TOLERANCE: Final = 0.005
-# Steps per call of the look-ahead copy between its checks for gross slip.
-_LOOKAHEAD_CHUNK: Final = 10
+# Steps per call of the look-ahead copy between its checks for gross slip: the first call takes
+# this many, each next one twice as many up to _LOOKAHEAD_CHUNK_MAX (few calls for a long horizon,
+# few steps past a near gross slip).
+_LOOKAHEAD_CHUNK: Final = 16
+_LOOKAHEAD_CHUNK_MAX: Final = 128
 # Up to this many steps per sample are taken with step(), more with one advance() call.
 _STEP_CALLS: Final = 3
 # The longest run (model time, s) that is replayed when mu becomes known; a longer one carries
@@ -172,10 +175,10 @@ class SlipEventRecord:
     cantilever: int
 
 
-@dataclass(frozen=True)
-class FeedOutcome:
-    """What one stage sample did. ``what``: "start", "advanced", "reset" (a stamp went back),
-    "resync" (restarted after jumps) or "dropped"; ``reason``: the drop reason (DROP_REASONS)."""
+class FeedOutcome(NamedTuple):
+    """What one stage sample did (one is made per sample, hence a NamedTuple). ``what``: "start",
+    "advanced", "reset" (a stamp went back), "resync" (restarted after jumps) or "dropped";
+    ``reason``: the drop reason (DROP_REASONS)."""
 
     accepted: bool
     what: str
@@ -212,9 +215,9 @@ class OnlineStats:
         return sum(self.dropped.values())
 
 
-@dataclass(frozen=True)
-class ContactValues:
-    """The fields of fingertip_msgs/ContactSummary at the model's present (see the message).
+class ContactValues(NamedTuple):
+    """The fields of fingertip_msgs/ContactSummary at the model's present (see the message; a
+    NamedTuple: one is made per sample).
 
     Counts and the stick ratio are over the loaded ends (F_n > 0). Without contact the forces are
     0, the ratio NaN and the time to gross slip NaN."""
@@ -468,14 +471,8 @@ class OnlineModel:
         if stepper is None:
             return 0, False
 
-        def drive(js: npt.NDArray[np.float64]) -> FloatArray:
-            taus = js * dt
-            pos = slope * (taus - t_prev) + p_prev
-            if end_on_sample and js[-1] == j_end:
-                pos[-1] = p_new
-            return np.asarray(pos, dtype=np.float64)
-
         solves = stepper.solves
+        segment = (slope, t_prev, p_prev, p_new if end_on_sample else None, j_end)
         bridged = False
         max_fine = max(self._max_gap_ns // dt_ns, 1)
         factor = -(-n_steps // max_fine)
@@ -489,17 +486,17 @@ class OnlineModel:
                                    backend=self.config.backend)
             self._copy_state(stepper, bridge, j0 * dt)
             js = j0 + factor * np.arange(1, coarse + 1, dtype=np.float64)
-            bridge.advance(drive(js), np.full(coarse, slope), record_every=coarse)
+            bridge.advance(self._drive(js, segment), np.full(coarse, slope), record_every=coarse)
             j0 += factor * coarse
             self._copy_state(bridge, stepper, j0 * dt)
             self._dirty = True
         fine = j_end - j0
         if fine > _STEP_CALLS:
-            stepper.advance(drive(np.arange(j0 + 1, j_end + 1, dtype=np.float64)), np.full(fine, slope),
-                            record_every=fine)
+            js = np.arange(j0 + 1, j_end + 1, dtype=np.float64)
+            stepper.advance(self._drive(js, segment), np.full(fine, slope), record_every=fine)
         else:
             # A few steps (one per sample from a 1 kHz stage): one call each costs less than the
-            # arrays of one advance call. The positions are drive()'s, formed from scalars.
+            # arrays of one advance call. The positions are _drive()'s, formed from scalars.
             for jj in range(j0 + 1, j_end + 1):
                 stepper.step(p_new if end_on_sample and jj == j_end else slope * (jj * dt - t_prev) + p_prev,
                              slope)
@@ -509,6 +506,15 @@ class OnlineModel:
             self._dirty = True
         self.stats.steps += n_steps
         return n_steps, bridged
+
+    def _drive(self, js: FloatArray, segment: tuple[float, float, float, float | None, int]) -> FloatArray:
+        """Base positions at the grid points js on a segment (slope, t_prev, p_prev, the sample's own
+        position where its stamp is on the grid, else None, and its grid point)."""
+        slope, t_prev, p_prev, p_end, j_end = segment
+        pos = slope * (js * self._dt - t_prev) + p_prev
+        if p_end is not None and js[-1] == j_end:
+            pos[-1] = p_end
+        return np.asarray(pos, dtype=np.float64)
 
     @staticmethod
     def _copy_state(src: OnlineStepper, dst: OnlineStepper, time: float,
@@ -735,8 +741,10 @@ class OnlineModel:
         s0 = stepper.base_position
         total = max(math.ceil(cfg.prediction_horizon / cfg.prediction_dt - 1e-9), 1)
         done = 0
+        chunk = _LOOKAHEAD_CHUNK
         while done < total:
-            count = min(_LOOKAHEAD_CHUNK, total - done)
+            count = min(chunk, total - done)
+            chunk = min(2 * chunk, _LOOKAHEAD_CHUNK_MAX)
             offsets = (done + 1 + np.arange(count)) * cfg.prediction_dt
             ahead.advance(s0 + v * offsets, np.full(count, v), record_every=count)
             done += count
@@ -754,7 +762,7 @@ class OnlineModel:
         if stepper is None or chain is None:
             return ContactValues(self.stamp_ns, 0.0, 0.0, 0.0, math.nan, 0, 0, True, 0.0, 0.0, False,
                                  math.nan)
-        total = float(np.sum(stepper.friction))
+        total = float(stepper.friction.sum())
         n_loaded, n_stuck = self._n_loaded, self._n_stuck
         c = self._centre
         shear = float(chain.bending_stiffness[c] * (stepper.base_position - stepper.position[c]))

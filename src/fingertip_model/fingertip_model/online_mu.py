@@ -4,9 +4,9 @@
 tangential force on the stage position over a window. Fed the raw 1 kHz load cell (2 mN noise in
 the bundled bags) with its default 50 ms window, the slope of a stick window is known only to about
 a third of the stick stiffness, so some stick windows pass for sliding; their ratios |T|/N, below
-mu, enter its mean, and on the bundled bags it reported "sliding" from 0.02-1.3 s on (long before
-gross slip) with values 0.1 % - 99 % off, still 0.1 % - 6.7 % off at the end. Here it gets what
-it needs instead:
+mu, enter its mean: on the bundled bags it reported "sliding" from 0.02-1.3 s on, for the
+paper bag at 0.12 s (t_A = 2 s) with a value 96 % low, and was still 0.1-6.7 % off at the end
+(measured once while this wrapper was written). Here it gets what it needs instead:
 
 * the load cell averaged over ``block`` (10 ms: the stage's period in the bags), which cuts the
   noise by sqrt(10), at the block's mean stamp;
@@ -15,9 +15,10 @@ it needs instead:
   does not matter);
 * a ``window`` of 100 ms (ten blocks; the estimator needs eight samples per window).
 
-Measured on the six bundled bags (``tests/test_model_node_mu.py``; t_A the true gross slip):
-no estimate before gross slip (press_no_drag: none at all), a first estimate 0.09-0.12 s after
-t_A, within 1 % of the true mu from that first estimate on (largest error 0.8 %, mu_high).
+Measured on the six bundled bags (``python -m pytest -s tests/test_model_node_mu.py``; t_A the
+true gross slip): no estimate before gross slip (press_no_drag: none at all), a first estimate
+0.11-0.14 s after t_A, within 1 % of the true mu from that first estimate on (largest error 0.86 %,
+depth_1p5mm; 0.32 % on the paper bag).
 
 Pure Python, no rclpy: the model node and any other consumer wrap the same estimator the same way.
 """

@@ -25,6 +25,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from fingertip_model import topics
+from fingertip_model.contact_cdr import ContactCdr, WrenchCdr
 from fingertip_model.online import MU_TOLERANCE, FeedOutcome, OnlineConfig, OnlineModel
 from fingertip_model.online_mu import MuTracker
 from fingertip_model.ros import qos
@@ -43,6 +44,8 @@ _SCENE_FIXED = ("radius", "depth", "dr", "dr0", "l0", "inertia", "velocity", "du
 _SCENE_TUNABLE = ("youngs_modulus", "density", "damping_ratio", "mu_s", "mu_k")
 _SCENE_KEYS = _SCENE_FIXED + _SCENE_TUNABLE
 _SUBSCRIBER_REFRESH_S = 0.2
+# Stage samples taken per callback at most, beyond the one the executor handed over.
+_DRAIN_MAX = 1000
 
 
 def _mu_choice(value: Any) -> str | None:
@@ -197,8 +200,11 @@ class ModelNode(Node):
 
         self._chain_key = -1
         self._prediction_key = -1
-        self._contact_msg = ContactSummary()
-        self._contact_msg.header.frame_id = "model"
+        # Per-sample messages go out serialised (contact_cdr): a typed publish converts them field
+        # by field, the largest cost per sample; the publisher's handle takes the bytes as they are.
+        self._contact_cdr = ContactCdr("model")
+        self._micro_cdr = WrenchCdr("micro_sensor")
+        self._load_cdr = WrenchCdr("load_cell")
         self._reset_counters()
         self._report_prev = self._snapshot()
         self._diag_timer = self.create_timer(p["diagnostics_period"], self._report,
@@ -284,6 +290,18 @@ class ModelNode(Node):
                     self._restart()
         stamp = msg.header.stamp
         self._process(stamp.sec * 1_000_000_000 + stamp.nanosec, msg.point.x, msg.point.z)
+        # A backlog (the node was held up) is taken here in one go: each wake of the wait-set
+        # executor costs more than a model step, so a node that fell behind catches up faster.
+        sub = self._stage_sub
+        if sub is None:
+            return
+        with sub.handle:
+            for _ in range(_DRAIN_MAX):
+                taken = sub.handle.take_message(PointStamped, False)
+                if taken is None:
+                    break
+                stamp = taken[0].header.stamp
+                self._process(stamp.sec * 1_000_000_000 + stamp.nanosec, taken[0].point.x, taken[0].point.z)
 
     def _on_script(self) -> None:
         if self._script_done:
@@ -386,36 +404,21 @@ class ModelNode(Node):
                 self._publish_chain()
         if wanted["micro"] or wanted["load"]:
             micro, load = model.readings()
-            sec, nsec = divmod(model.stamp_ns, 1_000_000_000)
-            for want, pub, frame, reading in ((wanted["micro"], self._pub_micro, "micro_sensor", micro),
-                                              (wanted["load"], self._pub_load, "load_cell", load)):
+            stamp = model.stamp_ns
+            nan = math.nan  # axes the 3-axis sensors do not measure
+            for want, pub, cdr, reading in ((wanted["micro"], self._pub_micro, self._micro_cdr, micro),
+                                            (wanted["load"], self._pub_load, self._load_cdr, load)):
                 if want:
-                    msg = WrenchStamped()
-                    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
-                    msg.header.frame_id = frame
-                    nan = math.nan  # axes the 3-axis sensors do not measure
-                    msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = (
-                        float(reading.force_x), nan, float(reading.force_z))
-                    msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = (
-                        nan, float(reading.torque_y), nan)
-                    pub.publish(msg)
+                    pub.publish(cdr.encode(stamp, (float(reading.force_x), nan, float(reading.force_z)),
+                                           (nan, float(reading.torque_y), nan)))
 
     def _publish_contact(self) -> None:
         c = self.model.contact()
-        msg = self._contact_msg
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(c.stamp_ns, 1_000_000_000)
-        msg.total_friction = c.total_friction
-        msg.total_normal_force = c.total_normal_force
-        msg.friction_moment = c.friction_moment
-        msg.stick_ratio = c.stick_ratio
-        msg.count_stuck = c.count_stuck
-        msg.count_slipping = c.count_slipping
-        msg.centre_state = ChainState.STATE_STICK if c.centre_stuck else ChainState.STATE_SLIP
-        msg.centre_shear = c.centre_shear
-        msg.centre_normal = c.centre_normal
-        msg.gross_slip = c.gross_slip
-        msg.time_to_gross_slip = c.time_to_gross_slip
-        self._pub_contact.publish(msg)
+        centre = ChainState.STATE_STICK if c.centre_stuck else ChainState.STATE_SLIP
+        self._pub_contact.publish(self._contact_cdr.encode(
+            c.stamp_ns, c.total_friction, c.total_normal_force, c.friction_moment, c.stick_ratio,
+            c.count_stuck, c.count_slipping, centre, c.centre_shear, c.centre_normal, c.gross_slip,
+            c.time_to_gross_slip))
 
     def _publish_chain(self) -> None:
         prof = self.model.profile()

@@ -1,0 +1,63 @@
+"""The model node's per-sample messages serialised in one ``struct.pack`` each (the bytes rclpy makes).
+
+rclpy's typed ``publish(msg)`` converts a Python message field by field; at one message per model
+sample that was the largest cost of the node (a ContactSummary took ~40 us to publish typed on the
+project's machine). ``Publisher.publish`` also takes serialised bytes, which these build. CDR
+(XCDR1) little-endian, alignment counted from the end of the 4-byte encapsulation header:
+
+fingertip_msgs/ContactSummary::
+
+    int32 sec, uint32 nanosec, uint32 n, frame_id (n bytes with the NUL), pad to 8
+    float64 total_friction, total_normal_force, friction_moment, stick_ratio
+    uint32 count_stuck, count_slipping, uint8 centre_state, pad to 8
+    float64 centre_shear, centre_normal, bool gross_slip, pad to 8, float64 time_to_gross_slip
+
+geometry_msgs/WrenchStamped: the header, pad to 8, six float64 (force x y z, torque x y z).
+
+Pure Python (struct); the model node's tests check the bytes against ``rclpy.serialization``.
+"""
+
+from __future__ import annotations
+
+import struct
+
+__all__ = ["ContactCdr", "WrenchCdr"]
+
+_ENCAPSULATION = b"\x00\x01\x00\x00"
+_NS = 1_000_000_000
+
+
+def _frame(frame_id: str) -> bytes:
+    """Length, text with its NUL, and the padding that brings the next float64 to a multiple of 8."""
+    text = frame_id.encode("utf-8") + b"\x00"
+    return struct.pack("<I", len(text)) + text + bytes(-(8 + 4 + len(text)) % 8)
+
+
+class ContactCdr:
+    """Serialised fingertip_msgs/ContactSummary for one frame_id."""
+
+    def __init__(self, frame_id: str) -> None:
+        self._frame = _frame(frame_id)
+        self._pack = struct.Struct(f"<4siI{len(self._frame)}s4dIIB7x2d?7xd").pack
+
+    def encode(self, stamp_ns: int, total_friction: float, total_normal_force: float,  # noqa: PLR0917
+               friction_moment: float, stick_ratio: float, count_stuck: int, count_slipping: int,
+               centre_state: int, centre_shear: float, centre_normal: float, gross_slip: bool,
+               time_to_gross_slip: float) -> bytes:
+        sec, nanosec = divmod(stamp_ns, _NS)
+        return self._pack(_ENCAPSULATION, sec, nanosec, self._frame, total_friction, total_normal_force,
+                          friction_moment, stick_ratio, count_stuck, count_slipping, centre_state,
+                          centre_shear, centre_normal, gross_slip, time_to_gross_slip)
+
+
+class WrenchCdr:
+    """Serialised geometry_msgs/WrenchStamped for one frame_id (all six axes given)."""
+
+    def __init__(self, frame_id: str) -> None:
+        self._frame = _frame(frame_id)
+        self._pack = struct.Struct(f"<4siI{len(self._frame)}s6d").pack
+
+    def encode(self, stamp_ns: int, force: tuple[float, float, float], torque: tuple[float, float, float],
+               ) -> bytes:
+        sec, nanosec = divmod(stamp_ns, _NS)
+        return self._pack(_ENCAPSULATION, sec, nanosec, self._frame, *force, *torque)
