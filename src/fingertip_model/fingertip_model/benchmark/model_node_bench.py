@@ -52,9 +52,13 @@ def _executable() -> Path:
     return Path(get_package_prefix("fingertip_model")) / "lib" / "fingertip_model" / "model_node"
 
 
-def _cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / _CLK_TCK  # utime, stime
+def _cpu_seconds(pid: int) -> tuple[float, float]:
+    """CPU time [s] of the process's main thread (Python, the executor) and of all its threads."""
+    def of(stat: Path) -> float:
+        fields = stat.read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / _CLK_TCK  # utime, stime
+
+    return of(Path(f"/proc/{pid}/task/{pid}/stat")), of(Path(f"/proc/{pid}/stat"))
 
 
 def _scene_params(scene: Scene) -> list[str]:
@@ -65,7 +69,7 @@ def _scene_params(scene: Scene) -> list[str]:
 
 
 def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: float, chain_rate: float,
-             rate: float) -> dict[str, Any]:
+             rate: float, best_effort: bool = False) -> dict[str, Any]:
     # The benchmark needs a ROS graph, the package's cores do not.
     import rclpy  # noqa: PLC0415
     from diagnostic_msgs.msg import DiagnosticArray  # noqa: PLC0415
@@ -81,6 +85,10 @@ def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: floa
     node_args = [str(_executable()), "--ros-args", "-r", f"__ns:={ns}", *_scene_params(scene),
                  "-p", "mu:=scene", "-p", "motion:=stage", "-p", f"prediction_rate:={prediction_rate!r}",
                  "-p", f"chain_state_rate:={chain_rate!r}", "-p", "diagnostics_period:=1.0"]
+    if best_effort:
+        for topic in ("contact", "chain_state"):
+            override = f"qos_overrides.{ns}/fingertip/model/{topic}.publisher.reliability"
+            node_args += ["-p", f"{override}:=best_effort"]
     process = subprocess.Popen(node_args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -88,6 +96,8 @@ def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: floa
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    sub_qos = QoSProfile(depth=1000, reliability=(ReliabilityPolicy.BEST_EFFORT if best_effort
+                                                  else ReliabilityPolicy.RELIABLE))
     lock = threading.Lock()
     contacts: list[tuple[float, int, float]] = []  # receive time, stamp, time to gross slip
     chains: list[float] = []
@@ -108,8 +118,8 @@ def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: floa
                 diagnostics.clear()
                 diagnostics.update({kv.key: kv.value for kv in status.values})
 
-    node.create_subscription(ContactSummary, f"{ns}/fingertip/model/contact", on_contact, qos)
-    node.create_subscription(ChainState, f"{ns}/fingertip/model/chain_state", on_chain, qos)
+    node.create_subscription(ContactSummary, f"{ns}/fingertip/model/contact", on_contact, sub_qos)
+    node.create_subscription(ChainState, f"{ns}/fingertip/model/chain_state", on_chain, sub_qos)
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
     stage = node.create_publisher(PointStamped, f"{ns}/fingertip/stage/position", qos)
     spinner = threading.Thread(target=executor.spin, daemon=True)
@@ -127,7 +137,7 @@ def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: floa
         t0_wall = time.time_ns()
         t0 = time.monotonic()
         k = 0
-        marks: dict[str, tuple[float, float, int, int]] = {}
+        marks: dict[str, tuple[float, tuple[float, float], int, int]] = {}
         total = warmup + seconds
         while True:
             now = time.monotonic() - t0
@@ -150,18 +160,21 @@ def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: floa
             start = marks["start"]
             window = contacts[start[2]:end[2]]
             n_chains = end[3] - start[3]
-        time.sleep(1.2)  # one more diagnostics report
+            report = dict(diagnostics)  # the node's last report in the window
         wall = end[0] - start[0]
-        cpu_share = (end[1] - start[1]) / wall
+        cpu_share = (end[1][1] - start[1][1]) / wall
+        main_share = (end[1][0] - start[1][0]) / wall
         received = len(window)
         rtf = math.nan
         if received > 1:
             rtf = (window[-1][1] - window[0][1]) * 1e-9 / (window[-1][0] - window[0][0])
         return {
-            "case": case.name, "cantilevers": diagnostics.get("cantilevers", "?"),
-            "cpu_share": cpu_share, "real_time_factor": rtf, "stage_sent_per_s": rate,
+            "case": case.name + (" (outputs best effort)" if best_effort else ""),
+            "cantilevers": diagnostics.get("cantilevers", "?"),
+            "cpu_share": cpu_share, "main_thread_share": main_share, "real_time_factor": rtf,
+            "stage_sent_per_s": rate,
             "contacts_per_s": received / wall, "chain_states_per_s": n_chains / wall,
-            "diagnostics": dict(diagnostics),
+            "diagnostics": report,
             "time_to_gross_slip_last": window[-1][2] if window else math.nan,
         }
     finally:
@@ -185,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--prediction-rate", type=float, default=20.0, help="look-ahead refresh [Hz]")
     parser.add_argument("--chain-rate", type=float, default=100.0, help="chain_state rate [Hz]")
     parser.add_argument("--cases", default="paper,n1000", help="comma-separated: paper, n1000")
+    parser.add_argument("--best-effort", action="store_true",
+                        help="also run each case with the outputs overridden to best effort")
     args = parser.parse_args(argv)
     if os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST":
         print("model_node_bench: set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (. scripts/env.sh)",
@@ -192,12 +207,17 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     known = {"paper": Case("paper", load_scene("paper")),
              "n1000": Case("n1000", cost_growth_scene(1000, 3.0))}
-    for name in args.cases.split(","):
+    runs = [(name, False) for name in args.cases.split(",")]
+    if args.best_effort:
+        runs += [(name, True) for name in args.cases.split(",")]
+    for name, best_effort in runs:
         result = run_case(known[name], seconds=args.seconds, warmup=args.warmup,
-                          prediction_rate=args.prediction_rate, chain_rate=args.chain_rate, rate=args.rate)
+                          prediction_rate=args.prediction_rate, chain_rate=args.chain_rate, rate=args.rate,
+                          best_effort=best_effort)
         d = result["diagnostics"]
         print(f"{result['case']}: n = {result['cantilevers']}, stage {args.rate:g} Hz, one step per sample")
-        print(f"  node CPU {result['cpu_share']:.1%} of a core, real-time factor "
+        print(f"  node CPU {result['cpu_share']:.1%} of a core ({result['main_thread_share']:.1%} in its "
+              f"Python thread, the rest in the DDS threads), real-time factor "
               f"{result['real_time_factor']:.3f}, lag behind the clock {d.get('lag_behind_clock_s', '?')} s")
         print(f"  received {result['contacts_per_s']:.0f} contact summaries/s, "
               f"{result['chain_states_per_s']:.0f} chain states/s; look-ahead refreshed "

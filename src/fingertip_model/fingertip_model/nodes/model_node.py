@@ -18,14 +18,17 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.serialization import deserialize_message
 from std_srvs.srv import Trigger
 
 from fingertip_model import topics
-from fingertip_model.contact_cdr import ContactCdr, WrenchCdr
+from fingertip_model.node_cdr import ContactCdr, WrenchCdr, read_point_stamped, read_wrench_stamped
 from fingertip_model.online import MU_TOLERANCE, FeedOutcome, OnlineConfig, OnlineModel
 from fingertip_model.online_mu import MuTracker
 from fingertip_model.ros import qos
@@ -36,16 +39,36 @@ from fingertip_msgs.msg import ChainState, ContactSummary, SlipEvent
 
 NODE_NAME = "model_node"
 # Stage and load cell: best effort as sensor-data consumers subscribe (REP 2003), with a history
-# deep enough that a busy node takes a backlog instead of losing it.
-INPUT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+# deep enough for a second of a 1 kHz stream, so that a node held up takes its backlog instead of
+# losing it.
+INPUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
 # Geometry and the scripted motion are the fingertip's and the experiment's: fixed for a run.
 _SCENE_FIXED = ("radius", "depth", "dr", "dr0", "l0", "inertia", "velocity", "duration",
                 "base_motion_times", "base_motion_positions")
 _SCENE_TUNABLE = ("youngs_modulus", "density", "damping_ratio", "mu_s", "mu_k")
 _SCENE_KEYS = _SCENE_FIXED + _SCENE_TUNABLE
 _SUBSCRIBER_REFRESH_S = 0.2
-# Stage samples taken per callback at most, beyond the one the executor handed over.
+# Input samples taken per topic and wake at most.
 _DRAIN_MAX = 1000
+
+
+class _Polled(CallbackGroup):
+    """A callback group the executor leaves alone: it does not even wait on its subscriptions.
+
+    rclpy's wait-set executor costs several hundred microseconds of CPU per wake on the project's
+    machine (a node that only echoes a 1 kHz stream used 40 % of a core), far more than a model
+    step. The inputs are therefore taken off their queues by the node itself on a timer
+    (``input_period``), every waiting sample in one wake.
+    """
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        return None
 
 
 def _mu_choice(value: Any) -> str | None:
@@ -131,6 +154,9 @@ def _specs(scene: Scene) -> list[ParameterSpec]:
                       low=1e-4, high=3600.0),
         ParameterSpec("diagnostics_period", 1.0, "Period of /diagnostics reports (wall clock) [s]",
                       low=0.05, high=60.0),
+        ParameterSpec("input_period", 0.01, "Stage and load-cell samples are taken from their queues this "
+                      "often, all waiting ones at once (wall clock) [s]; 0: each as it arrives",
+                      low=0.0, high=1.0),
     ]
 
 
@@ -173,18 +199,27 @@ class ModelNode(Node):
         self._motion = self._scene.base_motion()
         self.params.on_change = self._on_parameter
 
-        out = qos.SENSOR_PUBLISHER
-        self._pub_contact = self.create_publisher(ContactSummary, topics.CONTACT, out)
-        self._pub_chain = self.create_publisher(ChainState, topics.CHAIN_STATE, out)
-        self._pub_micro = self.create_publisher(WrenchStamped, topics.MODEL_MICRO_SENSOR, out)
-        self._pub_load = self.create_publisher(WrenchStamped, topics.MODEL_LOAD_CELL, out)
+        # Reliable as the drivers publish; each publisher's QoS can be overridden the standard way
+        # (-p qos_overrides./fingertip/model/contact.publisher.reliability:=best_effort): a reliable
+        # publish to another process cost ~130 us here against ~25 us best effort.
+        out, overridable = qos.SENSOR_PUBLISHER, QoSOverridingOptions.with_default_policies()
+        self._pub_contact = self.create_publisher(ContactSummary, topics.CONTACT, out,
+                                                  qos_overriding_options=overridable)
+        self._pub_chain = self.create_publisher(ChainState, topics.CHAIN_STATE, out,
+                                                qos_overriding_options=overridable)
+        self._pub_micro = self.create_publisher(WrenchStamped, topics.MODEL_MICRO_SENSOR, out,
+                                                qos_overriding_options=overridable)
+        self._pub_load = self.create_publisher(WrenchStamped, topics.MODEL_LOAD_CELL, out,
+                                               qos_overriding_options=overridable)
         self._pub_events = self.create_publisher(SlipEvent, topics.MODEL_SLIP_EVENTS, qos.EVENTS)
         self._pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self._wanted = {"contact": True, "chain": True, "micro": True, "load": True}
         self._wanted_at = -math.inf
+        self._polled = _Polled() if p["input_period"] > 0.0 else None
         self._stage_sub = None
         if p["motion"] != "scene":
-            self._stage_sub = self.create_subscription(PointStamped, topics.STAGE, self._on_stage, INPUT_QOS)
+            self._stage_sub = self.create_subscription(PointStamped, topics.STAGE, self._on_stage, INPUT_QOS,
+                                                       callback_group=self._polled)
         self._load_sub: Any = None
         self._apply_mu()
         self.create_service(Trigger, "~/reset", self._on_reset)
@@ -200,15 +235,17 @@ class ModelNode(Node):
 
         self._chain_key = -1
         self._prediction_key = -1
-        # Per-sample messages go out serialised (contact_cdr): a typed publish converts them field
+        # Per-sample messages go out serialised (node_cdr): a typed publish converts them field
         # by field, the largest cost per sample; the publisher's handle takes the bytes as they are.
         self._contact_cdr = ContactCdr("model")
         self._micro_cdr = WrenchCdr("micro_sensor")
         self._load_cdr = WrenchCdr("load_cell")
         self._reset_counters()
         self._report_prev = self._snapshot()
-        self._diag_timer = self.create_timer(p["diagnostics_period"], self._report,
-                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diag_timer = self.create_timer(p["diagnostics_period"], self._report, clock=steady)
+        if self._polled is not None:
+            self._input_timer = self.create_timer(p["input_period"], self._take_inputs, clock=steady)
         self._ready = True
         sc = self._scene
         self.get_logger().info(
@@ -256,7 +293,7 @@ class ModelNode(Node):
         if auto and self._load_sub is None:
             self.tracker.reset()
             self._load_sub = self.create_subscription(
-                WrenchStamped, topics.LOAD_CELL, self._on_load, INPUT_QOS)
+                WrenchStamped, topics.LOAD_CELL, self._on_load, INPUT_QOS, callback_group=self._polled)
         elif not auto and self._load_sub is not None:
             self.destroy_subscription(self._load_sub)
             self._load_sub = None
@@ -280,6 +317,36 @@ class ModelNode(Node):
         self.tracker.add_load(stamp.sec + stamp.nanosec * 1e-9, msg.wrench.force.x, msg.wrench.force.z)
 
     def _on_stage(self, msg: PointStamped) -> None:
+        stamp = msg.header.stamp
+        self._stage_sample(stamp.sec * 1_000_000_000 + stamp.nanosec, msg.point.x, msg.point.z)
+
+    def _take_inputs(self) -> None:
+        """Every waiting load-cell, then stage sample, taken raw (input_period > 0)."""
+        load, stage = self._load_sub, self._stage_sub
+        if load is not None:
+            with load.handle:
+                for _ in range(_DRAIN_MAX):
+                    taken = load.handle.take_message(WrenchStamped, True)
+                    if taken is None:
+                        break
+                    wrench = read_wrench_stamped(taken[0])
+                    if wrench is None:
+                        self._on_load(deserialize_message(taken[0], WrenchStamped))
+                    else:
+                        self.tracker.add_load(wrench[0] * 1e-9, wrench[1][0], wrench[1][2])
+        if stage is not None:
+            with stage.handle:
+                for _ in range(_DRAIN_MAX):
+                    taken = stage.handle.take_message(PointStamped, True)
+                    if taken is None:
+                        break
+                    point = read_point_stamped(taken[0])
+                    if point is None:
+                        self._on_stage(deserialize_message(taken[0], PointStamped))
+                    else:
+                        self._stage_sample(point[0], point[1], point[3])
+
+    def _stage_sample(self, stamp_ns: int, s: float, depth: float) -> None:
         if not self._stage_seen:
             self._stage_seen = True
             if self._script_timer is not None:
@@ -288,20 +355,7 @@ class ModelNode(Node):
                 self._script_timer = None
                 if self._script_start is not None:
                     self._restart()
-        stamp = msg.header.stamp
-        self._process(stamp.sec * 1_000_000_000 + stamp.nanosec, msg.point.x, msg.point.z)
-        # A backlog (the node was held up) is taken here in one go: each wake of the wait-set
-        # executor costs more than a model step, so a node that fell behind catches up faster.
-        sub = self._stage_sub
-        if sub is None:
-            return
-        with sub.handle:
-            for _ in range(_DRAIN_MAX):
-                taken = sub.handle.take_message(PointStamped, False)
-                if taken is None:
-                    break
-                stamp = taken[0].header.stamp
-                self._process(stamp.sec * 1_000_000_000 + stamp.nanosec, taken[0].point.x, taken[0].point.z)
+        self._process(stamp_ns, s, depth)
 
     def _on_script(self) -> None:
         if self._script_done:

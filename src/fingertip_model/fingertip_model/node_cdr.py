@@ -1,4 +1,4 @@
-"""The model node's per-sample messages serialised in one ``struct.pack`` each (the bytes rclpy makes).
+"""The model node's per-sample messages as CDR bytes, built and read in one ``struct`` call each.
 
 rclpy's typed ``publish(msg)`` converts a Python message field by field; at one message per model
 sample that was the largest cost of the node (a ContactSummary took ~40 us to publish typed on the
@@ -13,15 +13,20 @@ fingertip_msgs/ContactSummary::
     float64 centre_shear, centre_normal, bool gross_slip, pad to 8, float64 time_to_gross_slip
 
 geometry_msgs/WrenchStamped: the header, pad to 8, six float64 (force x y z, torque x y z).
+geometry_msgs/PointStamped: the header, pad to 8, three float64 (x y z).
 
-Pure Python (struct); the model node's tests check the bytes against ``rclpy.serialization``.
+The inputs are read the same way: taken raw, a stage or load-cell sample costs a ``struct`` call
+instead of building a Python message. Messages in another encapsulation than plain little-endian
+CDR are left to rclpy (None).
+
+Pure Python (struct); the tests check the bytes against ``rclpy.serialization`` both ways.
 """
 
 from __future__ import annotations
 
 import struct
 
-__all__ = ["ContactCdr", "WrenchCdr"]
+__all__ = ["ContactCdr", "WrenchCdr", "read_point_stamped", "read_wrench_stamped"]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"
 _NS = 1_000_000_000
@@ -61,3 +66,34 @@ class WrenchCdr:
                ) -> bytes:
         sec, nanosec = divmod(stamp_ns, _NS)
         return self._pack(_ENCAPSULATION, sec, nanosec, self._frame, *force, *torque)
+
+
+_HEAD = struct.Struct("<xBxxiII")  # encapsulation (its second byte: 1 = CDR little-endian), stamp, length
+_POINT = struct.Struct("<3d")
+_WRENCH = struct.Struct("<6d")
+
+
+def _body(data: bytes) -> tuple[int, int] | None:
+    """(stamp [ns], offset of the first float64), or None for another encapsulation."""
+    kind, sec, nanosec, length = _HEAD.unpack_from(data)
+    if data[0] != 0 or kind != 1:
+        return None
+    end = 16 + length  # encapsulation 4, stamp 8, length 4, then the text
+    return sec * _NS + nanosec, end + (-(end - 4) % 8)
+
+
+def read_point_stamped(data: bytes) -> tuple[int, float, float, float] | None:
+    """(stamp [ns], x, y, z) of serialised geometry_msgs/PointStamped; None: not plain LE CDR."""
+    head = _body(data)
+    if head is None:
+        return None
+    x, y, z = _POINT.unpack_from(data, head[1])
+    return head[0], x, y, z
+
+
+def read_wrench_stamped(data: bytes) -> tuple[int, tuple[float, ...]] | None:
+    """(stamp [ns], (force x y z, torque x y z)) of serialised geometry_msgs/WrenchStamped."""
+    head = _body(data)
+    if head is None:
+        return None
+    return head[0], _WRENCH.unpack_from(data, head[1])
