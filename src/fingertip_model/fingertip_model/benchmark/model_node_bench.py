@@ -14,9 +14,11 @@ look-ahead is free (time to gross slip 0).
 Printed per case: the node's CPU share of one core (from /proc, user + system, over the
 measured window after a warm-up), the real-time factor (model time advanced per wall second,
 from the contact summaries received), the rates received, the look-ahead refreshes per second and
-the node's own figures from /diagnostics (step cost, look-ahead cost, busy share). Nothing is
-asserted: the targets are the issue's (paper scene under 10 % of a core, N = 1000 in real time,
-the look-ahead at 20 Hz or faster within the same budget).
+the node's own figures from /diagnostics (step cost, look-ahead cost, busy share). ``--core``
+measures the pure core alone (no ROS graph): CPU per sample and per look-ahead. ``--best-effort``
+also runs each case with the two output streams overridden to best effort. Nothing is asserted:
+the targets are the issue's (paper scene under 10 % of a core, N = 1000 in real time, the
+look-ahead at 20 Hz or faster within the same budget).
 """
 
 from __future__ import annotations
@@ -117,6 +119,7 @@ def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: floa
             if status.name.startswith(ns + "/"):
                 diagnostics.clear()
                 diagnostics.update({kv.key: kv.value for kv in status.values})
+                diagnostics["status"] = status.message
 
     node.create_subscription(ContactSummary, f"{ns}/fingertip/model/contact", on_contact, sub_qos)
     node.create_subscription(ChainState, f"{ns}/fingertip/model/chain_state", on_chain, sub_qos)
@@ -189,6 +192,44 @@ def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: floa
             process.wait(5)
 
 
+def core_costs(scene: Scene, *, samples: int = 3000, rate: float = 1000.0, predictions: int = 20,
+               ) -> dict[str, float]:
+    """The pure core's share of the per-sample work, without ROS: CPU per stage sample of
+    ``OnlineModel.feed`` + ``contact()`` + its serialisation, per look-ahead, per chain profile."""
+    from fingertip_model.node_cdr import ContactCdr  # noqa: PLC0415
+    from fingertip_model.online import OnlineModel  # noqa: PLC0415
+
+    model = OnlineModel(scene, mu=(scene.mu_s, scene.mu_k))
+    cdr = ContactCdr("model")
+    period_ns = round(1e9 / rate)
+    velocity = scene.velocity / 10.0
+    epoch = 1_700_000_000 * 1_000_000_000
+
+    def sample(k: int) -> None:
+        model.feed(epoch + k * period_ns, velocity * k / rate, scene.depth)
+        c = model.contact()
+        cdr.encode(c.stamp_ns, c.total_friction, c.total_normal_force, c.friction_moment, c.stick_ratio,
+                   c.count_stuck, c.count_slipping, 0, c.centre_shear, c.centre_normal, c.gross_slip,
+                   c.time_to_gross_slip)
+
+    for k in range(200):  # warm-up (the compiled kernel is loaded on first use)
+        sample(k)
+    c0 = time.process_time()
+    for k in range(200, 200 + samples):
+        sample(k)
+    per_sample = (time.process_time() - c0) / samples
+    c0 = time.process_time()
+    for _ in range(predictions):
+        model.predict()
+    per_prediction = (time.process_time() - c0) / predictions
+    c0 = time.process_time()
+    for _ in range(100):
+        model.profile()
+    per_profile = (time.process_time() - c0) / 100
+    return {"sample_us": per_sample * 1e6, "look_ahead_ms": per_prediction * 1e3,
+            "profile_us": per_profile * 1e6}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -198,6 +239,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--prediction-rate", type=float, default=20.0, help="look-ahead refresh [Hz]")
     parser.add_argument("--chain-rate", type=float, default=100.0, help="chain_state rate [Hz]")
     parser.add_argument("--cases", default="paper,n1000", help="comma-separated: paper, n1000")
+    parser.add_argument("--core", action="store_true",
+                        help="measure the pure core's per-sample cost only (no ROS graph)")
     parser.add_argument("--best-effort", action="store_true",
                         help="also run each case with the outputs overridden to best effort")
     args = parser.parse_args(argv)
@@ -207,6 +250,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     known = {"paper": Case("paper", load_scene("paper")),
              "n1000": Case("n1000", cost_growth_scene(1000, 3.0))}
+    if args.core:
+        for name in args.cases.split(","):
+            case = known[name]
+            c = core_costs(case.scene, rate=args.rate)
+            share = c["sample_us"] * 1e-6 * args.rate + c["look_ahead_ms"] * 1e-3 * args.prediction_rate
+            print(f"{name} core (no ROS): {c['sample_us']:.1f} us CPU per sample (feed + contact + its "
+                  f"bytes), look-ahead {c['look_ahead_ms']:.2f} ms, chain profile {c['profile_us']:.0f} us: "
+                  f"{share:.1%} of a core at {args.rate:g} Hz with the look-ahead at "
+                  f"{args.prediction_rate:g} Hz")
+        return 0
     runs = [(name, False) for name in args.cases.split(",")]
     if args.best_effort:
         runs += [(name, True) for name in args.cases.split(",")]
@@ -215,7 +268,9 @@ def main(argv: list[str] | None = None) -> int:
                           prediction_rate=args.prediction_rate, chain_rate=args.chain_rate, rate=args.rate,
                           best_effort=best_effort)
         d = result["diagnostics"]
-        print(f"{result['case']}: n = {result['cantilevers']}, stage {args.rate:g} Hz, one step per sample")
+        steps = max(round(1.0 / (args.rate * 1e-3)), 1)
+        print(f"{result['case']}: n = {result['cantilevers']}, stage {args.rate:g} Hz, "
+              f"{steps} step(s) per sample")
         print(f"  node CPU {result['cpu_share']:.1%} of a core ({result['main_thread_share']:.1%} in its "
               f"Python thread, the rest in the DDS threads), real-time factor "
               f"{result['real_time_factor']:.3f}, lag behind the clock {d.get('lag_behind_clock_s', '?')} s")
@@ -225,7 +280,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{result['time_to_gross_slip_last']:.3f} s)")
         print(f"  node's report: step {d.get('step_cost_us', '?')} us, look-ahead "
               f"{d.get('prediction_cost_ms', '?')} ms, busy {d.get('busy_share', '?')}, dropped "
-              f"{d.get('dropped', '?')}, bridged gaps {d.get('bridged_gaps', '?')}")
+              f"{d.get('dropped', '?')}, bridged gaps {d.get('bridged_gaps', '?')}; "
+              f"status: {d.get('status', '?')}")
     return 0
 
 
