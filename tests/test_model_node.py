@@ -30,7 +30,7 @@ from _polling import wait_for  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from fingertip_model.online import KIND_GROSS_SLIP, stroke_events  # noqa: E402
 from fingertip_model.scene import load_scene  # noqa: E402
-from fingertip_sensors.bag_io import open_bag  # noqa: E402
+from fingertip_sensors.bags.reader import open_bag  # noqa: E402
 from geometry_msgs.msg import PointStamped, WrenchStamped  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
 from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 from fingertip_model.online_mu import MuTracker
 from fingertip_model.scene import load_scene
-from fingertip_sensors.bag_generator import RECORDINGS
-from fingertip_sensors.bag_io import open_bag
-from fingertip_sensors.bag_types import interface_dirs, make_typestore
+from fingertip_sensors.bags.generator import RECORDINGS
+from fingertip_sensors.bags.reader import open_bag
+from fingertip_sensors.bags.typestore import interface_dirs, make_typestore
 
 ROOT = Path(__file__).resolve().parents[1]
 STAGE = "/fingertip/stage/position"
