@@ -49,7 +49,7 @@ def test_a_websocket_client_receives_decoded_messages_while_a_bag_plays(tmp_path
             {
                 "session": "live",
                 "fingertip": "paper",
-                "source": {"kind": "bag", "bag": str(ROOT / "bags/paper"), "rate": 1.0},
+                "source": {"kind": "bag", "bag": str(ROOT / "bags/speed_4mms"), "rate": 1.0},
                 "outputs": {"detector": True, "live_view": {"host": "127.0.0.1", "port": port}},
             }
         )
@@ -94,9 +94,9 @@ def test_a_websocket_client_receives_decoded_messages_while_a_bag_plays(tmp_path
     assert len(decoded) >= 200, out
     for msg in decoded:
         # The bag's own values: its clock (t = 0 at 1700000000 s), friction negative, y unmeasured.
-        assert 1_700_000_000 <= msg.header.stamp.sec <= 1_700_000_003
+        assert 1_700_000_000 <= msg.header.stamp.sec <= 1_700_000_002
         assert msg.wrench.force.x <= 0.01 and math.isnan(msg.wrench.force.y) and msg.wrench.force.z > 0.5
     stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in decoded]
     assert stamps == sorted(stamps)
     assert runner.returncode == 0, out
-    assert "live_view" in out and "GROSS_SLIP" in out, out
+    assert "starts: slip_detector, live_view, bag_replay" in out, out

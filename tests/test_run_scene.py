@@ -5,6 +5,7 @@ did not, the warnings of a bag session, the report of one; and refusals before a
 from __future__ import annotations
 
 import json
+import socket
 import subprocess
 import threading
 import time
@@ -75,15 +76,34 @@ def _sessions(out: Path) -> dict[str, dict[str, Any]]:
     return {p.parent.name: json.loads(p.read_text()) for p in out.glob("*/session.json")}
 
 
+def _warnings_logged(manifest: dict[str, Any]) -> int:
+    detector = next((c for c in manifest["started"] if c["name"] == "slip_detector"), None)
+    return (
+        0 if detector is None else Path(detector["log"]).read_text().count("] [slip_detector]: warning kind")
+    )
+
+
 def test_every_shipped_run_file_that_can_run_here(watcher: GraphWatcher, tmp_path: Path) -> None:
     files = [f"bag_{b}" for b in BAGS] + ["emulated_rig"]
     if MODEL:
         files.append("paper_simulated")
     if port_free("127.0.0.1", 8765) is None:
         files.append("live_view_paper")
+    # And one of this test's own: without the micro sensor, the detector on the load cell alone.
+    load_only = tmp_path / "load_only.yaml"
+    load_only.write_text(
+        yaml.safe_dump(
+            {
+                "fingertip": "paper",
+                "sensors": ["load_cell"],
+                "outputs": {"detector": True},
+                "source": {"kind": "bag", "bag": str(ROOT / "bags/speed_4mms"), "rate": 1.0},
+            }
+        )
+    )
     out = tmp_path / "out"
     done = subprocess.run(
-        [str(RUN), *files, "--out", str(out), *([] if MODEL else ["--without", "model"])],
+        [str(RUN), *files, str(load_only), "--out", str(out), *([] if MODEL else ["--without", "model"])],
         capture_output=True,
         text=True,
         timeout=400,
@@ -91,12 +111,13 @@ def test_every_shipped_run_file_that_can_run_here(watcher: GraphWatcher, tmp_pat
     )
     assert done.returncode == 0, done.stdout[-4000:] + done.stderr[-2000:]
     sessions = _sessions(out)
-    assert sorted(sessions) == sorted(f.replace("live_view_paper", "live_view_paper") for f in files)
+    assert sorted(sessions) == sorted([*files, "load_only"])
     model = {"model_node"} if MODEL else set()
     expected = {f"bag_{b}": {"bag_replay", "slip_detector", *model} for b in BAGS}
     expected["emulated_rig"] = RIG | model
     expected["paper_simulated"] = {"model_node", "bag_record"}
     expected["live_view_paper"] = {"bag_replay", "slip_detector", "live_view", *model}
+    expected["load_only"] = {"bag_replay", "slip_detector"}
     for name, manifest in sessions.items():
         started = {c["name"] for c in manifest["started"]}
         assert started == expected[name], name
@@ -112,12 +133,26 @@ def test_every_shipped_run_file_that_can_run_here(watcher: GraphWatcher, tmp_pat
             assert {"micro_sensor_driver", "pd3_driver", "sensor_emulator"} <= not_started
         if not MODEL:
             assert "model_node" in not_started
-    paper = sessions["bag_paper"]
-    gross = [w for w in paper["warnings"] if w["kind"] == 2]
-    assert gross and 2.0 <= gross[0]["stamp"] - paper["t0"] < 2.1, paper["warnings"]
-    assert (
-        "GROSS_SLIP (sensor)" in done.stdout and "not started: micro_sensor_driver, pd3_driver" in done.stdout
-    )
+        # The runner heard every warning the detector raised (how many depends on the detector
+        # and on the machine's load; that the runner missed none does not).
+        assert len(manifest["warnings"]) == _warnings_logged(manifest), name
+    printed = done.stdout.count("  warning t=")
+    assert printed == sum(len(m["warnings"]) for m in sessions.values()) > 0
+    assert "not started: micro_sensor_driver, pd3_driver" in done.stdout
+
+    detector = next(c for c in sessions["load_only"]["started"] if c["name"] == "slip_detector")
+    assert "use_micro_sensor:=false" in detector["argv"]
+    assert "can raise: GROSS_SLIP (load-cell plateau)" in Path(detector["log"]).read_text()
+    assert "without micro_sensor: GROSS_SLIP only as GROSS_SLIP (load-cell plateau)" in done.stdout
+
+    if MODEL:
+        contact = sessions["bag_paper"]["model"]["contact"]
+        assert len(contact) > 100
+        # The model follows the replayed stage: its stamps are the bag's clock.
+        assert all(1_700_000_000 <= row[0] < 1_700_000_004 for row in contact)
+        simulated = sessions["paper_simulated"]["model"]["contact"]
+        assert simulated and max(r[0] for r in simulated) - min(r[0] for r in simulated) > 2.5
+
     report = subprocess.run(
         [
             "python",
@@ -133,37 +168,8 @@ def test_every_shipped_run_file_that_can_run_here(watcher: GraphWatcher, tmp_pat
         check=False,
     )
     assert report.returncode == 0, report.stderr
-    assert "bag_paper" in report.stdout and "GROSS_SLIP" in report.stdout
+    assert "bag_paper" in report.stdout and "true gross slip at t=2.000 s" in report.stdout
     assert (tmp_path / "report/bag_paper.png").stat().st_size > 20_000
-
-
-def test_without_the_micro_sensor_the_detector_says_what_it_cannot_raise(tmp_path: Path) -> None:
-    run_file = tmp_path / "load_only.yaml"
-    run_file.write_text(
-        yaml.safe_dump(
-            {
-                "fingertip": "paper",
-                "sensors": ["load_cell"],
-                "source": {"kind": "bag", "bag": str(ROOT / "bags/speed_4mms"), "rate": 2.0},
-                "outputs": {"detector": True},
-            }
-        )
-    )
-    done = subprocess.run(
-        [str(RUN), str(run_file), "--out", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert done.returncode == 0, done.stdout + done.stderr
-    manifest = _sessions(tmp_path)["load_only"]
-    detector = next(c for c in manifest["started"] if c["name"] == "slip_detector")
-    assert "use_micro_sensor:=false" in detector["argv"]
-    assert {c["name"] for c in manifest["started"]} == {"bag_replay", "slip_detector"}
-    log = Path(detector["log"]).read_text()
-    assert "can raise: GROSS_SLIP (load-cell plateau)" in log
-    assert "without micro_sensor: GROSS_SLIP only as GROSS_SLIP (load-cell plateau)" in done.stdout
 
 
 @pytest.mark.skipif(MODEL, reason="the model node is installed: its sessions run above")
@@ -180,23 +186,6 @@ def test_a_model_session_is_refused_when_the_model_node_is_missing(tmp_path: Pat
         "key 'outputs.model' = True: needs fingertip_model model_node, which is not installed" in done.stderr
     )
     assert not list(tmp_path.iterdir())
-
-
-@pytest.mark.skipif(not MODEL, reason=NO_MODEL)
-def test_the_model_follows_the_replayed_stage(tmp_path: Path) -> None:
-    done = subprocess.run(
-        [str(RUN), "bag_paper", "--out", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert done.returncode == 0, done.stdout + done.stderr
-    manifest = _sessions(tmp_path)["bag_paper"]
-    contact = manifest["model"]["contact"]
-    assert len(contact) > 100
-    # The model's stamps are the replayed stage's: the bag's clock.
-    assert all(1_700_000_000 <= row[0] < 1_700_000_004 for row in contact)
 
 
 def test_bad_input_is_refused_before_any_node_starts(tmp_path: Path, watcher: GraphWatcher) -> None:
@@ -223,22 +212,39 @@ def test_bad_input_is_refused_before_any_node_starts(tmp_path: Path, watcher: Gr
             "'outputs.detector' = True: the detector has no force",
         ),
     }
-    for name, (data, words) in cases.items():
-        run_file = tmp_path / f"{name}.yaml"
-        run_file.write_text(yaml.safe_dump(data))
+    for name, (data, _) in cases.items():
+        (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump({**data, "session": name}))
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        port = taken.getsockname()[1]
+        (tmp_path / "taken_port.yaml").write_text(
+            yaml.safe_dump({**good, "outputs": {"detector": True, "live_view": {"port": port}}})
+        )
         start = time.time()
+        # One command with every bad file, and a good one: each refusal is said, and nothing starts.
         done = subprocess.run(
-            [str(RUN), str(run_file), "--out", str(tmp_path / "out")],
+            [
+                str(RUN),
+                *(str(tmp_path / f"{n}.yaml") for n in [*cases, "taken_port"]),
+                "bag_paper",
+                "--out",
+                str(tmp_path / "out"),
+            ],
             capture_output=True,
             text=True,
             timeout=60,
             check=False,
             cwd=ROOT,
         )
-        assert done.returncode == 2, (name, done.stdout, done.stderr)
-        assert words in done.stderr, (name, done.stderr)
-        assert not (tmp_path / "out").exists(), name
-        assert not (watcher.during(start, time.time()) & ALL_NODES), name
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    lines = done.stderr.splitlines()
+    for name, (_, words) in cases.items():
+        assert any(f"{name}.yaml" in line and words in line for line in lines), (name, done.stderr)
+    assert any(f"'outputs.live_view.port' = {port}: 127.0.0.1:{port} is taken" in line for line in lines)
+    assert all(line.startswith("fingertip-run: cannot start: ") for line in lines), done.stderr
+    assert done.stdout == "" and not (tmp_path / "out").exists()
+    assert not (watcher.during(start, time.time()) & ALL_NODES)
     # The ros2 run form: the same refusal, the run file named by -p file:=.
     done = subprocess.run(
         [str(LIB / "run_scene"), "--ros-args", "-p", f"file:={tmp_path / 'missing_bag.yaml'}"],

@@ -26,6 +26,7 @@ import argparse
 import contextlib
 import json
 import math
+import os
 import shutil
 import signal
 import subprocess
@@ -62,6 +63,7 @@ from fingertip_sensors.session.shipped import resolve_run_file
 READY_TIMEOUT_S = 90.0  # a node's start (imports, a scene simulated at start) on a loaded machine
 STOP_GRACE_S = 5.0
 LINGER_S = 0.5  # after the replay: the detector's last warnings on their way
+SETTLE_MAX_S = 5.0
 _RECEIVE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -204,6 +206,21 @@ def _bool_parameters(values: dict[str, bool]) -> SetParameters.Request:
         for k, v in values.items()
     ]
     return request
+
+
+def _cpu_seconds(children: Sequence[Child]) -> float | None:
+    """User + system CPU time of the children's processes so far (Linux /proc), None elsewhere."""
+    total = 0.0
+    tick = os.sysconf("SC_CLK_TCK")
+    for c in children:
+        try:
+            fields = Path(f"/proc/{c.process.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            if c.alive():
+                return None
+            continue
+        total += (int(fields[11]) + int(fields[12])) / tick
+    return total
 
 
 class Child:
@@ -356,6 +373,23 @@ class Session:
         # behind that.
         time.sleep(0.3)
 
+    def _settle(self) -> float:
+        """Wait (at most SETTLE_MAX_S) until the nodes' start-up work is done: their CPU use over
+        the last 0.1 s below a fifth of a core. A node still importing or compiling (numba) when
+        the replay starts takes the CPU from the detector, whose best-effort queues then drop
+        samples; measured here, that changed the detector's warnings on a loaded machine."""
+        start = time.monotonic()
+        before = _cpu_seconds(self.children)
+        while time.monotonic() - start < SETTLE_MAX_S:
+            time.sleep(0.1)
+            now = _cpu_seconds(self.children)
+            if now is None or before is None:
+                return time.monotonic() - start
+            if now - before < 0.02:
+                break
+            before = now
+        return time.monotonic() - start
+
     def _resume_replay(self, replay: Child) -> None:
         reply = self.runner.call(replay.resume, Trigger.Request(), 10.0)
         if reply is None or not reply.success:
@@ -419,6 +453,7 @@ class Session:
             source: Child | None = None
             if replay is not None:
                 self._wait_subscribers(replay)
+                self.phases["settled"] = self._settle()
                 source = next(c for c in self.children if c.launch is replay)
                 self._resume_replay(source)
             self.phases["playing"] = time.monotonic() - started

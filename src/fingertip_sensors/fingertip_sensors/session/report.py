@@ -23,7 +23,7 @@ from typing import Any
 from fingertip_sensors.detection.bag_streams import read_bag
 from fingertip_sensors.session.outcome import KIND_NAMES, Outcome, outcome
 
-__all__ = ["eval_line", "main", "plot_session", "session_line"]
+__all__ = ["compare_offline", "eval_line", "main", "plot_session", "session_line", "verdict"]
 
 _WARNING_COLOURS = {0: "#9467bd", 1: "#ff7f0e", 2: "#d62728"}
 
@@ -117,25 +117,27 @@ def plot_session(manifest: Mapping[str, Any], png: Path) -> None:
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="lower left" if ax is not ax_model else "upper right", fontsize=7)
-    name = manifest["session"]
-    fig.suptitle(session_line(name, result, t0).replace(name, f"{name}:", 1), fontsize=10)
+    fig.suptitle(f"{manifest['session']}: {verdict(result, t0)}", fontsize=10)
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=110)
     plt.close(fig)
 
 
-def session_line(name: str, result: Outcome, t0: float) -> str:
+def verdict(result: Outcome, t0: float) -> str:
+    """Warned ahead of the true gross slip or not, and by how much."""
     if not math.isfinite(result.gross_slip):
-        verdict = "no slip to warn of" + ("; FALSE ALARM" if result.warnings else "; no warning (right)")
-        return f"{name:<22} {'-':>9}   {verdict}"
+        return "no slip to warn of" + ("; FALSE ALARM" if result.warnings else "; no warning (right)")
+    at = f"true gross slip at t={result.gross_slip - t0:.3f} s"
     if result.ahead:
-        verdict = f"warned AHEAD by {result.lead * 1e3:.0f} ms"
-    elif math.isfinite(result.first_warning):
+        return f"{at}; warned AHEAD by {result.lead * 1e3:.0f} ms"
+    if math.isfinite(result.first_warning):
         kind = KIND_NAMES.get(result.first_kind or 0, "?")
-        verdict = f"not ahead: {kind} {(result.first_warning - result.gross_slip) * 1e3:+.0f} ms after it"
-    else:
-        verdict = "MISSED: no warning"
-    return f"{name:<22} {result.gross_slip - t0:8.3f}s   {verdict}"
+        return f"{at}; not ahead: {kind} {(result.first_warning - result.gross_slip) * 1e3:.0f} ms after it"
+    return f"{at}; MISSED: no warning"
+
+
+def session_line(name: str, result: Outcome, t0: float) -> str:
+    return f"{name:<20} {verdict(result, t0)}"
 
 
 def compare_offline(result: Outcome, figures: Mapping[str, Any]) -> str | None:
@@ -186,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     report: dict[str, Any] = {"sessions": {}, "detector": {}}
-    print(f"{'session':<22} {'true t_A':>9}   warned ahead of the true gross slip?")
+    print(f"{'session':<20} warned ahead of the true gross slip?")
     bad = 0
     evals = {}
     for spec in args.eval:
@@ -205,10 +207,10 @@ def main(argv: list[str] | None = None) -> int:
         if bag_name in offline:
             note = compare_offline(result, offline[bag_name])
             if note:
-                print(f"{'':<22} {note}")
+                print(f"{'':<20} {note}")
         if not manifest["ok"]:
             bad += 1
-            print(f"{'':<22} session problems: {'; '.join(manifest['problems'])}")
+            print(f"{'':<20} session problems: {'; '.join(manifest['problems'])}")
         report["sessions"][manifest["session"]] = {
             "png": str(png),
             "ok": manifest["ok"],
