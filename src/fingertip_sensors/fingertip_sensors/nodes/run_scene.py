@@ -246,6 +246,7 @@ class Child:
             start_new_session=True,
         )
         self.ready_s: float | None = None
+        self.cpu_s: float | None = None  # CPU time it used, read just before it is stopped
         self.ended_by = ""
 
     def alive(self) -> bool:
@@ -266,6 +267,7 @@ class Child:
             "argv": self.argv,
             "pid": self.process.pid,
             "ready_s": self.ready_s,
+            "cpu_s": None if self.cpu_s is None else round(self.cpu_s, 2),
             "exit": self.process.returncode,
             "ended_by": self.ended_by,
             "log": str(self.log_path),
@@ -470,6 +472,8 @@ class Session:
             self.print(f"   FAILED: {error}")
         finally:
             self.runner.capture = None
+            for c in self.children:
+                c.cpu_s = _cpu_seconds([c])
             order = sorted(self.children, key=lambda c: c.launch.role != "source")
             _stop(order)
             self.phases["stopped"] = time.monotonic() - started
