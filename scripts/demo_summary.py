@@ -73,8 +73,8 @@ def main() -> int:
     out = Path(sys.argv[1])
     problems = _model(out) + _replay(out) + _driver(out)
     for p in problems:
-        print(f"demo: FAILED: {p}", file=sys.stderr)
-    print("demo: OK" if not problems else "demo: FAILED")
+        print(f"plumbing: FAILED: {p}", file=sys.stderr)
+    print("plumbing: OK" if not problems else "plumbing: FAILED")
     return 1 if problems else 0
 
 

@@ -58,7 +58,7 @@ from fingertip_sensors.session.checks import check_plan, find_executable
 from fingertip_sensors.session.outcome import describe_warning, outcome
 from fingertip_sensors.session.plan import NodeLaunch, SessionPlan, fingertip_yaml, plan_session
 from fingertip_sensors.session.runfile import RunFile, RunFileError, load_run_file
-from fingertip_sensors.session.shipped import resolve_run_file
+from fingertip_sensors.session.shipped import resolve_run_file, sessions_dir
 
 READY_TIMEOUT_S = 90.0  # a node's start (imports, a scene simulated at start) on a loaded machine
 STOP_GRACE_S = 5.0
@@ -208,6 +208,13 @@ def _bool_parameters(values: dict[str, bool]) -> SetParameters.Request:
     return request
 
 
+def _shown(path: Path) -> str:
+    """A shipped run file by its name, another by its path."""
+    if path.resolve().parent == sessions_dir().resolve():
+        return f"{path.name}, shipped"
+    return str(path)
+
+
 def _cpu_seconds(children: Sequence[Child]) -> float | None:
     """User + system CPU time of the children's processes so far (Linux /proc), None elsewhere."""
     total = 0.0
@@ -317,7 +324,9 @@ class Session:
             "hardware": "live hardware",
             "none": f"the model alone, scene {run.fingertip!r}",
         }[src.kind]
-        self.print(f"== session {run.session}: {what}" + (f" (run file {run.path})" if run.path else ""))
+        self.print(
+            f"== session {run.session}: {what}" + (f" (run file {_shown(run.path)})" if run.path else "")
+        )
         self.print(f"   starts: {', '.join(p.started)}")
         skipped: dict[str, list[str]] = {}
         for s in p.skipped:

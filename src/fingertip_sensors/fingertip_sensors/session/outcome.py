@@ -31,13 +31,20 @@ def _f(value: Any) -> float:
     return math.nan if value is None else float(value)
 
 
+def _evidence(name: str, value: float, t0: float) -> str:
+    # A stamp among the evidence (onset_s) reads as a time on the session's axis, as t does.
+    if name.endswith("_s") and t0 > 1e6 and abs(value - t0) < 1e6:
+        return f"{name}=t {value - t0:.3f}"
+    return f"{name}={value:.4g}"
+
+
 def describe_warning(w: Mapping[str, Any], t0: float) -> str:
     """``t=2.019 s GROSS_SLIP (sensor) stamp 1700000002.019, lead time -, evidence a=1, b=2``."""
     kind = KIND_NAMES.get(int(w["kind"]), f"kind {w['kind']}")
     source = SOURCE_NAMES.get(int(w["source"]), f"source {w['source']}")
     lead = _f(w.get("lead_time"))
     lead_text = f"{lead:.3f} s" if math.isfinite(lead) else "unknown (mu not calibrated yet)"
-    evidence = ", ".join(f"{k}={_f(v):.4g}" for k, v in w.get("evidence", {}).items())
+    evidence = ", ".join(_evidence(k, _f(v), t0) for k, v in w.get("evidence", {}).items())
     stamp = float(w["stamp"])
     return (
         f"t={stamp - t0:7.3f} s  {kind} ({source})  stamp {stamp:.4f}  lead time {lead_text}  "

@@ -86,6 +86,15 @@ def plot_session(manifest: Mapping[str, Any], png: Path) -> None:
             lw=1.0,
             label="model: stick ratio [-]",
         )
+        if not any(math.isfinite(v) and v > 0 for v in _col(contact, 4)):
+            ax_model.text(
+                0.02,
+                0.5,
+                "time to gross slip: unknown until a first gross slip has calibrated mu, 0 after it",
+                transform=ax_model.transAxes,
+                fontsize=8,
+                color="#2ca02c",
+            )
     else:
         ax_model.text(
             0.5,
