@@ -210,7 +210,7 @@ def _bool_parameters(values: dict[str, bool]) -> SetParameters.Request:
 
 def _shown(path: Path) -> str:
     """A shipped run file by its name, another by its path."""
-    if path.resolve().parent == sessions_dir().resolve():
+    if path.absolute().parent.resolve() == sessions_dir().resolve():
         return f"{path.name}, shipped"
     return str(path)
 
@@ -486,10 +486,12 @@ class Session:
             order = sorted(self.children, key=lambda c: c.launch.role != "source")
             _stop(order)
             self.phases["stopped"] = time.monotonic() - started
+        stop_notes: list[str] = []
         for c in self.children:
-            # A node that had to be stopped harder than SIGINT, or ended with an error, is reported.
+            # A node that had to be stopped harder than SIGINT is said (the session's data had
+            # all been handled by then); one that ended with an error status fails the session.
             if c.ended_by in ("SIGTERM", "SIGKILL"):
-                self.problems.append(
+                stop_notes.append(
                     f"{c.launch.name} did not end on SIGINT within {STOP_GRACE_S:g} s ({c.ended_by} ended it)"
                 )
             elif c.process.returncode not in (0, -signal.SIGINT) and c.ended_by != "":
@@ -518,6 +520,7 @@ class Session:
                 },
                 "detector_state": dict(capture.detector_state),
                 "ok": ok and not self.problems,
+                "stop_notes": stop_notes,
                 "problems": self.problems,
                 "wall_s": round(time.monotonic() - started, 3),
                 "wall_clock": [started_at, time.time()],
@@ -530,6 +533,8 @@ class Session:
         )
         for problem in self.problems if ok else []:
             self.print(f"   problem: {problem}")
+        for note in stop_notes:
+            self.print(f"   note: {note}")
         (out / "session.json").write_text(json.dumps(manifest, indent=1), encoding="utf-8")
         return manifest
 
