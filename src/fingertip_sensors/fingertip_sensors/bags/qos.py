@@ -6,12 +6,20 @@ offers. Pure Python; ``fingertip_model.ros.qos.profile`` makes rclpy profiles of
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Final
+from pathlib import Path
+from typing import Any, Final
 
+import yaml
 from fingertip_model.topics import QosChoice
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
-__all__ = ["REPLAY_FALLBACK", "publisher_choice", "rosbags_qos", "subscription_choice"]
+__all__ = [
+    "REPLAY_FALLBACK",
+    "load_qos_overrides",
+    "publisher_choice",
+    "rosbags_qos",
+    "subscription_choice",
+]
 
 # What a replay offers for a topic whose bag recorded no usable history: the suite's sensor-driver
 # profile, deep enough for a second of two 1 kHz streams, because a reliable keep-last writer drops
@@ -69,3 +77,85 @@ def subscription_choice(offers: Sequence[Qos], depth: int) -> QosChoice:
     transient = all(o.durability == QosDurability.TRANSIENT_LOCAL for o in offers)
     return QosChoice("reliable" if reliable else "best_effort", depth,
                      "transient_local" if transient else "volatile")
+
+
+# --- QoS override files (``--qos-profile-overrides-path`` of ros2 bag play and record) -----------
+
+_ENUMS: Final[dict[str, dict[str, Any]]] = {
+    "history": {"keep_last": QosHistory.KEEP_LAST, "keep_all": QosHistory.KEEP_ALL,
+                "system_default": QosHistory.SYSTEM_DEFAULT},
+    "reliability": {"reliable": QosReliability.RELIABLE, "best_effort": QosReliability.BEST_EFFORT,
+                    "system_default": QosReliability.SYSTEM_DEFAULT},
+    "durability": {"volatile": QosDurability.VOLATILE, "transient_local": QosDurability.TRANSIENT_LOCAL,
+                   "system_default": QosDurability.SYSTEM_DEFAULT},
+    "liveliness": {"automatic": QosLiveliness.AUTOMATIC, "manual_by_topic": QosLiveliness.MANUAL_BY_TOPIC,
+                   "system_default": QosLiveliness.SYSTEM_DEFAULT},
+}
+_TIMES: Final = ("deadline", "lifespan", "liveliness_lease_duration")
+# What a key left out of an override takes: rclcpp's default profile (keep last 10, reliable,
+# volatile), as rosbag2 starts from it.
+_OVERRIDE_BASE: Final = Qos(QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE,
+                            _NO_TIME, _NO_TIME, QosLiveliness.AUTOMATIC, _NO_TIME, False)
+
+
+def load_qos_overrides(path: str | Path) -> dict[str, Qos]:
+    """Per-topic profiles from a rosbag2 QoS override file; raise ``ValueError`` naming the file,
+    the topic, the key and what is allowed.
+
+    The file maps absolute topic names to profiles with the keys of rosbag2's files: ``history``,
+    ``depth``, ``reliability``, ``durability``, ``deadline``, ``lifespan``, ``liveliness``,
+    ``liveliness_lease_duration`` (``{sec: S, nsec: N}``) and ``avoid_ros_namespace_conventions``.
+    """
+    file = Path(path)
+    try:
+        data = yaml.safe_load(file.read_text())
+    except OSError as err:
+        raise ValueError(f"QoS override file {str(file)!r} cannot be read: {err.strerror}") from err
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ValueError(f"QoS override file {str(file)!r} is not YAML{where}") from err
+    if not isinstance(data, dict):
+        raise ValueError(f"QoS override file {str(file)!r}: expected a mapping of topic names to profiles")
+    out: dict[str, Qos] = {}
+    for topic, profile in data.items():
+        where = f"QoS override file {str(file)!r}, topic {topic!r}"
+        if not isinstance(topic, str) or not topic.startswith("/"):
+            raise ValueError(f"{where}: expected an absolute topic name")
+        if not isinstance(profile, dict):
+            raise ValueError(f"{where}: expected a mapping of QoS keys")
+        out[topic] = _override(where, profile)
+    return out
+
+
+def _override(where: str, profile: dict[str, Any]) -> Qos:
+    known = {*_ENUMS, *_TIMES, "depth", "avoid_ros_namespace_conventions"}
+    if unknown := sorted(set(profile) - known):
+        raise ValueError(f"{where}: unknown key(s) {unknown}; allowed are {', '.join(sorted(known))}")
+    values: dict[str, Any] = _OVERRIDE_BASE._asdict()
+    for key, choices in _ENUMS.items():
+        if key in profile:
+            value = str(profile[key]).lower()
+            if value not in choices:
+                raise ValueError(f"{where}: {key}={profile[key]!r}; allowed is one of {', '.join(choices)}")
+            values[key] = choices[value]
+    if "depth" in profile:
+        depth = profile["depth"]
+        if isinstance(depth, bool) or not isinstance(depth, int) or depth < 0:
+            raise ValueError(f"{where}: depth={depth!r}; allowed is an integer >= 0")
+        values["depth"] = depth
+    for key in _TIMES:
+        if key in profile:
+            value = profile[key]
+            ok = isinstance(value, dict) and set(value) <= {"sec", "nsec"} and all(
+                isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in value.values())
+            if not ok:
+                raise ValueError(
+                    f"{where}: {key}={value!r}; allowed is {{sec: S, nsec: N}} with integers >= 0")
+            values[key] = QosTime(value.get("sec", 0), value.get("nsec", 0))
+    if "avoid_ros_namespace_conventions" in profile:
+        flag = profile["avoid_ros_namespace_conventions"]
+        if not isinstance(flag, bool):
+            raise ValueError(f"{where}: avoid_ros_namespace_conventions={flag!r}; allowed is true or false")
+        values["avoid_ros_namespace_conventions"] = flag
+    return Qos(**values)
