@@ -25,6 +25,7 @@ setup(
             "sensor_emulator = fingertip_sensors.nodes.sensor_emulator:main",
             "bag_replay = fingertip_sensors.nodes.bag_replay:main",
             "bag_record = fingertip_sensors.nodes.bag_record:main",
+            "bag_reindex = fingertip_sensors.nodes.bag_reindex:main",
             "slip_detector = fingertip_sensors.nodes.slip_detector:main",
             "fingertip-detect = fingertip_sensors.detection.offline:main",
             "fingertip-detect-eval = fingertip_sensors.detection.evaluate:main",

@@ -36,7 +36,18 @@ from rosbags.interfaces import Qos
 from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.metadata import parse_qos
 
-__all__ = ["Bag", "BagError", "BagMessage", "Damage", "TopicInfo", "Truncation", "open_bag", "storage_files"]
+__all__ = [
+    "Bag",
+    "BagError",
+    "BagMessage",
+    "Damage",
+    "McapFileReader",
+    "TopicInfo",
+    "Truncation",
+    "chunk_messages",
+    "open_bag",
+    "storage_files",
+]
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -117,8 +128,11 @@ class _ChunkRef:
     count: int  # messages per the index (0: unknown)
 
 
-class _McapFile:
-    """One MCAP file: schemas, channels, chunk references, counts. Reads chunks on demand."""
+class McapFileReader:
+    """One MCAP file: schemas, channels, chunk references, counts. Reads chunks on demand.
+
+    With a readable summary everything comes from it; otherwise the records are scanned from the
+    start (each chunk decompressed once, to count its messages) up to the first broken framing."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -203,7 +217,7 @@ class _McapFile:
                     self._definition(opcode, body)
                 elif opcode == _OP_CHUNK:
                     start, end = _CHUNK_HEAD.unpack_from(body)[:2]
-                    messages = _chunk_messages(body, self._definition)
+                    messages = chunk_messages(body, self._definition)
                     for channel_id, *_ in messages:
                         self.counts[channel_id] = self.counts.get(channel_id, 0) + 1
                     self.chunks.append(_ChunkRef(offset, _RECORD.size + length, start, end, len(messages)))
@@ -271,7 +285,7 @@ class _McapFile:
             opcode, length = _RECORD.unpack_from(record)
             if opcode != _OP_CHUNK:
                 raise ValueError(f"the index points at a record of opcode {opcode:#04x}, not a chunk")
-            messages = _chunk_messages(record[_RECORD.size: _RECORD.size + length])
+            messages = chunk_messages(record[_RECORD.size: _RECORD.size + length])
         except Exception as err:  # decompression, CRC or framing: skip the chunk, say where
             damage = Damage(self.path, ref.offset, ref.count, _reason(err))
             if damage not in self.damages:
@@ -279,7 +293,7 @@ class _McapFile:
             if on_damage is not None:
                 on_damage(damage)
             return []
-        rows = [(t, c, n, d) for n, (c, t, d) in enumerate(messages)
+        rows = [(t, c, n, d) for n, (c, t, d, _, _) in enumerate(messages)
                 if c in channel_ids and lo <= t < hi]
         rows.sort(key=lambda r: (r[0], r[2]))  # stable: equal stamps keep their order in the chunk
         return rows
@@ -304,10 +318,11 @@ def _parse(cls: Any, body: bytes) -> Any:
     return cls.read(ReadDataStream(io.BytesIO(body)))
 
 
-def _chunk_messages(
+def chunk_messages(
     body: bytes, definitions: Callable[[int, bytes], None] | None = None
-) -> list[tuple[int, int, bytes]]:
-    """(channel id, log time, data) of the messages of one chunk record's body; schema and channel
+) -> list[tuple[int, int, bytes, int, int]]:
+    """(channel id, log time, data, sequence, publish time) of the messages of one chunk record's
+    body; schema and channel
     records inside it go to ``definitions``. Raises when the chunk does not decompress, fails its
     CRC or its records do not fit."""
     _, _, size, crc = _CHUNK_HEAD.unpack_from(body)
@@ -331,7 +346,7 @@ def _chunk_messages(
         raise ValueError(f"chunk decompressed to {len(raw)} B, its header says {size} B")
     if crc and zlib.crc32(raw) != crc:
         raise ValueError("chunk CRC mismatch")
-    out: list[tuple[int, int, bytes]] = []
+    out: list[tuple[int, int, bytes, int, int]] = []
     pos, total = 0, len(raw)
     unpack_record, unpack_message = _RECORD.unpack_from, _MESSAGE.unpack_from
     while pos < total:
@@ -340,8 +355,8 @@ def _chunk_messages(
         if pos + length > total:
             raise ValueError("a record runs past the end of its chunk")
         if opcode == _OP_MESSAGE:
-            channel_id, _, log_time, _ = unpack_message(raw, pos)
-            out.append((channel_id, log_time, raw[pos + 22: pos + length]))
+            channel_id, sequence, log_time, publish_time = unpack_message(raw, pos)
+            out.append((channel_id, log_time, raw[pos + 22: pos + length], sequence, publish_time))
         elif definitions is not None and opcode in (_OP_SCHEMA, _OP_CHANNEL):
             definitions(opcode, raw[pos: pos + length])
         pos += length
@@ -376,7 +391,7 @@ class _Source:
 class _McapSource(_Source):
     def __init__(self, path: Path, fallback: dict[str, TopicInfo]) -> None:
         self.path = path
-        self._file = _McapFile(path)
+        self._file = McapFileReader(path)
         self.truncation = self._file.truncation
         self.damages = self._file.damages
         self._topic_of: dict[int, str] = {}
