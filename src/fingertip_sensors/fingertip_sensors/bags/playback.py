@@ -1,5 +1,5 @@
-"""Playback planning for bag replay: topic selection, remapping, the time window and the clock
-that maps bag time to wall time under a rate factor and pauses.
+"""Playback planning for bag replay: topic selection, remapping, the time window, the clock that
+maps bag time to wall time under a rate factor and pauses, and the read-ahead queue.
 
 Pure Python (no rclpy) so that the scheduling maths is tested without a ROS graph. Times are
 integers in nanoseconds (bag stamps) and floats in seconds (wall clock, ``time.monotonic``).
@@ -8,14 +8,23 @@ integers in nanoseconds (bag stamps) and floats in seconds (wall clock, ``time.m
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping, Sequence
+import threading
+from collections import deque
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 from rosbags.interfaces import Qos, QosDurability, QosReliability
 
+T = TypeVar("T")
+
 __all__ = [
+    "PASS_END",
+    "BadParameterError",
+    "NothingToPlayError",
     "PlaybackClock",
     "PlaybackWindow",
+    "ReadAhead",
     "merge_offers",
     "output_topic",
     "parse_remaps",
@@ -24,6 +33,16 @@ __all__ = [
 ]
 
 _NAME = re.compile(r"^/?[A-Za-z_~{][A-Za-z0-9_/{}~]*$")
+
+
+class BadParameterError(ValueError):
+    """A parameter value that is wrong whatever the bag holds (a regular expression that does not
+    compile, a malformed remap rule, a window outside the bag): exit status 2."""
+
+
+class NothingToPlayError(ValueError):
+    """A selection that the bag cannot satisfy (a named topic it lacks, a filter matching none of
+    its topics): exit status 1, as for any bag that cannot be played."""
 
 
 def select_topics(
@@ -42,7 +61,7 @@ def select_topics(
     names = [_absolute(t) for t in available]
     wanted = {_absolute(t) for t in include}
     if missing := sorted(wanted - set(names)):
-        raise ValueError(
+        raise NothingToPlayError(
             f"parameter topics names {missing}, which the bag does not have; it has {sorted(names)}"
         )
     inc = _compile("regex", include_regex)
@@ -56,7 +75,7 @@ def select_topics(
         and not (exc is not None and exc.search(t))
     ]
     if not chosen:
-        raise ValueError(
+        raise NothingToPlayError(
             f"the topic filter (topics={list(include)}, regex={include_regex!r}, "
             f"exclude_topics={list(exclude)}, "
             f"exclude_regex={exclude_regex!r}) matches none of the bag's topics {sorted(names)}"
@@ -70,7 +89,8 @@ def parse_remaps(rules: Sequence[str]) -> dict[str, str]:
     for rule in rules:
         source, sep, target = rule.partition(":=")
         if not sep or not _NAME.match(source) or not _NAME.match(target):
-            raise ValueError(f"parameter remap has rule {rule!r}; expected 'recorded_topic:=new_topic'")
+            raise BadParameterError(
+                f"parameter remap has rule {rule!r}; expected 'recorded_topic:=new_topic'")
         remaps[_absolute(source)] = target
     return remaps
 
@@ -110,20 +130,29 @@ class PlaybackWindow:
 
 
 def playback_window(
-    bag_start_ns: int, bag_end_ns: int, start_offset_s: float, duration_s: float
+    bag_start_ns: int, bag_end_ns: int, start_offset_s: float, duration_s: float, until_ns: int = -1
 ) -> PlaybackWindow:
-    """The window from ``start_offset_s`` after the first message, ``duration_s`` long (0: to the end)."""
+    """The window from ``start_offset_s`` after the first message, ``duration_s`` long (0: to the
+    end), ending at the latest with the message stamped ``until_ns`` (negative: no such end)."""
     if start_offset_s < 0:
-        raise ValueError(f"parameter start_offset is {start_offset_s} s; expected >= 0")
+        raise BadParameterError(f"parameter start_offset is {start_offset_s} s; expected >= 0")
     if duration_s < 0:
-        raise ValueError(f"parameter duration is {duration_s} s; expected >= 0 (0 plays to the end)")
+        raise BadParameterError(f"parameter duration is {duration_s} s; expected >= 0 (0 plays to the end)")
     start = bag_start_ns + round(start_offset_s * 1e9)
+    span = (bag_end_ns - bag_start_ns) * 1e-9
     if start > bag_end_ns:
-        span = (bag_end_ns - bag_start_ns) * 1e-9
-        raise ValueError(
-            f"parameter start_offset is {start_offset_s} s, beyond the bag's {span:.6f} s; expected less"
+        raise BadParameterError(
+            f"parameter start_offset={start_offset_s} refused: the bag spans {span:.6f} s; "
+            f"allowed is 0..{span:.6f}"
         )
     stop = bag_end_ns + 1 if duration_s == 0 else min(bag_end_ns + 1, start + round(duration_s * 1e9))
+    if until_ns >= 0:
+        if until_ns < start:
+            raise BadParameterError(
+                f"playback_until ({until_ns} ns since the epoch) is before the playback starts "
+                f"({start} ns); allowed is {start}..{bag_end_ns} ns"
+            )
+        stop = min(stop, until_ns + 1)
     return PlaybackWindow(start, max(stop, start + 1))
 
 
@@ -188,6 +217,10 @@ class PlaybackClock:
         self._anchor_bag = bag_start_ns
         self._anchor_wall = wall_now
 
+    def seek(self, bag_ns: int, wall_now: float) -> None:
+        """Jump to ``bag_ns`` (seek, play_next), keeping rate and pause state."""
+        self.restart(bag_ns, wall_now)
+
 
 def _check_rate(rate: float) -> None:
     if not rate > 0 or rate == float("inf"):
@@ -204,4 +237,141 @@ def _compile(parameter: str, pattern: str) -> re.Pattern[str] | None:
     try:
         return re.compile(pattern)
     except re.error as err:
-        raise ValueError(f"parameter {parameter} is {pattern!r}, not a regular expression ({err})") from err
+        raise BadParameterError(
+            f"parameter {parameter}={pattern!r} refused: not a regular expression ({err})") from err
+
+
+class _PassEnd:
+    def __repr__(self) -> str:
+        return "PASS_END"
+
+
+PASS_END = _PassEnd()
+"""What ``ReadAhead.get`` returns after the last message of a pass."""
+
+
+class ReadAhead:
+    """Reads the bag in a thread of its own, ahead of the playback, up to ``capacity`` messages.
+
+    Reading a chunk (decompression, parsing) takes milliseconds; done on the playback thread, it
+    made the first message of each pass late and the next ones a burst. Here the next messages,
+    including the first of the next pass, are already decoded when they are due. ``read(lo, hi)``
+    iterates the messages with ``lo <= stamp < hi``. ``passes`` (0: without end) passes over
+    ``window`` are read; ``seek`` restarts the current pass at another time and drops what was
+    read ahead. ``get`` returns a message, ``PASS_END``, or None at the end of the last pass.
+    """
+
+    def __init__(self, read: Callable[[int, int], Iterator[T]], window: PlaybackWindow, passes: int,
+                 capacity: int = 1000, batch: int = 64) -> None:
+        if capacity < 1:
+            raise BadParameterError(f"parameter read_ahead_queue_size is {capacity}; expected >= 1")
+        self._read = read
+        self._window = window
+        self._passes = passes
+        self._capacity = capacity
+        self._batch = max(1, min(batch, capacity))
+        self._cond = threading.Condition()
+        self._queue: deque[tuple[int, list[object]]] = deque()
+        self._queued = 0
+        self._generation = 0
+        self._seek_to: int | None = None
+        self._closed = False
+        self._current: list[object] = []
+        self._position = 0
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="bag_read_ahead", daemon=True)
+
+    def start(self) -> None:
+        """Start reading."""
+        self._thread.start()
+
+    def get(self, timeout: float | None = None) -> object | None:
+        """The next message or ``PASS_END``; None after the last pass. Raises what the reading
+        raised; ``TimeoutError`` when nothing came within ``timeout``."""
+        if self._position < len(self._current):
+            item = self._current[self._position]
+            self._position += 1
+            return item
+        with self._cond:
+            while True:
+                while self._queue and self._queue[0][0] != self._generation:
+                    self._queued -= len(self._queue.popleft()[1])
+                if self._queue:
+                    _, batch = self._queue.popleft()
+                    self._queued -= len(batch)
+                    self._cond.notify_all()
+                    break
+                if self.error is not None:
+                    raise self.error
+                if not self._thread.is_alive() and self._seek_to is None:
+                    return None
+                if not self._cond.wait(timeout):
+                    raise TimeoutError("nothing was read ahead in time")
+        self._current, self._position = batch, 1
+        return batch[0]
+
+    def seek(self, bag_ns: int, passes_left: int) -> None:
+        """Continue at ``bag_ns`` with ``passes_left`` passes to read, this one included (0: without
+        end); what was read ahead is dropped."""
+        with self._cond:
+            self._generation += 1
+            self._seek_to = bag_ns
+            self._passes = passes_left
+            self._current, self._position = [], 0
+            self._cond.notify_all()
+            if not self._thread.is_alive() and self._thread.ident is not None:
+                self._thread = threading.Thread(target=self._run, name="bag_read_ahead", daemon=True)
+                self._thread.start()
+
+    def close(self) -> None:
+        """Stop reading."""
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+        if self._thread.is_alive():
+            self._thread.join()
+
+    def _run(self) -> None:
+        try:
+            done = 0
+            start = self._window.start_ns
+            while True:
+                with self._cond:
+                    if self._seek_to is not None:
+                        start, self._seek_to, done = self._seek_to, None, 0
+                    if self._closed or (self._passes and done >= self._passes):
+                        break
+                    generation = self._generation
+                # Cut short by a seek or a close: the top of the loop sees which.
+                if self._fill(generation, start):
+                    done += 1
+                    start = self._window.start_ns
+        except BaseException as err:  # handed to the playback thread by get()
+            self.error = err
+        finally:
+            with self._cond:
+                self._cond.notify_all()
+
+    def _fill(self, generation: int, start: int) -> bool:
+        """Read one pass from ``start``; False when a seek or close cut it short."""
+        batch: list[object] = []
+        for message in self._read(start, self._window.stop_ns):
+            batch.append(message)
+            if len(batch) >= self._batch or not self._queue:
+                if not self._put(generation, batch):
+                    return False
+                batch = []
+        batch.append(PASS_END)
+        return self._put(generation, batch)
+
+    def _put(self, generation: int, batch: list[object]) -> bool:
+        with self._cond:
+            while (self._queued >= self._capacity and generation == self._generation
+                   and not self._closed):
+                self._cond.wait(0.1)
+            if generation != self._generation or self._closed:
+                return False
+            self._queue.append((generation, batch))
+            self._queued += len(batch)
+            self._cond.notify_all()
+            return True
