@@ -1,5 +1,7 @@
 """bag_record in its own process: record-then-replay is lossless; a signal leaves a complete bag; a
-hard kill leaves everything up to the last flush readable. Behaviour only, never timing."""
+hard kill leaves everything up to the last flush readable, and bag_reindex makes it a bag every reader
+opens; selection, QoS overrides, pause, split, snapshot and stop through the services; what bad
+input gets. Behaviour only, never timing (the throughput is benchmark.record's)."""
 
 from __future__ import annotations
 
@@ -8,13 +10,21 @@ import os
 import signal
 import subprocess
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
+import rclpy
 from fingertip_sensors.bags.reader import BagError, open_bag
 from fingertip_sensors.bags.typestore import interface_dirs, make_typestore
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.reader import read_ros2_messages
+from rclpy.qos import ReliabilityPolicy
+from rosbags.rosbag2 import Reader
 from sample_bag import SampleTopics, write_sample_bag
+from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.ros
 
@@ -119,18 +129,124 @@ def test_hard_kill_keeps_everything_up_to_the_last_flush(source: Path, tmp_path:
         assert bag.truncation is not None
         for topic in TOPICS:
             assert [m.data for m in bag.messages([topic])] == [m.data for m in src.messages([topic])]
+    # rosbags and the mcap library's indexed reader refuse it until bag_reindex has run.
+    with pytest.raises(Exception):  # noqa: B017  # rosbags: no metadata.yaml
+        Reader(out).open()
+    proc = subprocess.run([str(EXE / "bag_reindex"), str(out)], capture_output=True, text=True,
+                          timeout=60, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert "rewritten with" in proc.stdout and (out / "metadata.yaml").exists()
+    with Reader(out) as reader, open_bag(source) as src:
+        for topic in TOPICS:
+            conns = [c for c in reader.connections if c.topic == topic]
+            recorded = [bytes(d) for _, _, d in reader.messages(conns)]
+            assert recorded == [m.data for m in src.messages([topic])]
+    (mcap_file,) = out.glob("*.mcap")
+    with mcap_file.open("rb") as handle:
+        decoded = list(make_reader(handle, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+    assert len(decoded) == published
+
+
+def call(node: Any, service: str, timeout: float = 30.0) -> tuple[bool, str]:
+    """Call a std_srvs/Trigger service; (success, message)."""
+    client = node.create_client(Trigger, service)
+    assert client.wait_for_service(timeout_sec=timeout), f"no service {service}"
+    future = client.call_async(Trigger.Request())
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+    result = future.result()
+    node.destroy_client(client)
+    return bool(result.success), str(result.message)
+
+
+@pytest.fixture
+def client() -> Iterator[Any]:
+    rclpy.init()
+    node = rclpy.create_node("bag_record_test_client")
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+def test_selection_qos_override_pause_resume_split_and_stop(
+    source: Path, tmp_path: Path, client: Any
+) -> None:
+    out = tmp_path / "rec"
+    overrides = tmp_path / "qos.yaml"
+    overrides.write_text(f"{SampleTopics.MICRO}:\n  reliability: best_effort\n  depth: 7\n")
+    args = [str(EXE / "bag_record"), "--ros-args", "-p", f"output:={out}", "-p", "regex:=^/fingertip/",
+            "-p", f"exclude_topics:=[{SampleTopics.EVENTS}]", "-p", "start_paused:=true",
+            "-p", f"qos_profile_overrides_path:={overrides}"]
+    recorder = subprocess.Popen(args, env=dict(os.environ), text=True, stderr=subprocess.PIPE)
+    try:
+        assert call(client, "/bag_record/is_paused") == (True, "paused")
+        play(source, tmp_path)  # paused: none of it is recorded
+        deadline, subs = time.monotonic() + 20, []
+        while not subs and time.monotonic() < deadline:  # the client's graph learns of it by discovery
+            rclpy.spin_once(client, timeout_sec=0.1)
+            subs = [i for i in client.get_subscriptions_info_by_topic(SampleTopics.MICRO)
+                    if i.node_name == "bag_record"]
+        assert subs and subs[0].qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+        # (the graph carries no history depth, so the override's depth 7 cannot be seen from here)
+        assert call(client, "/bag_record/resume") == (True, "recording")
+        assert call(client, "/bag_record/is_paused") == (True, "recording")
+        report = play(source, tmp_path)
+        wanted = sum(n for t, n in dict(report["topics"]).items() if t != SampleTopics.EVENTS)
+        assert wait_until_readable(out, wanted) == wanted
+        assert call(client, "/bag_record/split_bagfile") == (True, "writing rec_1.mcap")
+        assert call(client, "/bag_record/stop") == (True, "stopping")
+        assert recorder.wait(timeout=30) == 0
+    finally:
+        recorder.kill()
+        _, stderr = recorder.communicate()
+    assert f"recording topics matching '^/fingertip/', except {SampleTopics.EVENTS} into {out}" in stderr
+    assert "recording []" not in stderr
+    with open_bag(out) as rec, open_bag(source) as src:
+        assert sorted(rec.topics) == sorted([SampleTopics.MICRO, SampleTopics.LOAD_CELL])
+        assert [f.name for f in rec.files] == ["rec_0.mcap", "rec_1.mcap"] and not rec.problems
+        for topic in rec.topics:  # one replay's worth: the paused one left nothing
+            assert [m.data for m in rec.messages([topic])] == [m.data for m in src.messages([topic])]
+
+
+def test_snapshot_mode_writes_the_ring_on_request(source: Path, tmp_path: Path, client: Any) -> None:
+    out = tmp_path / "snap"
+    recorder = start_recorder(out, "-p", "snapshot_mode:=true")
+    try:
+        report = play(source, tmp_path)
+        # The recorder has taken what it received and written none of it yet.
+        assert wait_until_readable(out, 1, timeout=1.0) == 0
+        ok, message = call(client, "/bag_record/snapshot")
+        assert ok and message == f"wrote {report['published']} messages"
+        recorder.send_signal(signal.SIGINT)
+        assert recorder.wait(timeout=30) == 0
+    finally:
+        recorder.kill()
+    with open_bag(out) as bag:
+        assert bag.message_count == report["published"]
+
+
+def test_unwritable_output_is_one_line_and_status_1(tmp_path: Path) -> None:
+    args = [str(EXE / "bag_record"), "--ros-args", "-p", "output:=/dev/null/rec", "-p", "all:=true"]
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=60, env=dict(os.environ), check=False)
+    assert proc.returncode == 1
+    assert proc.stderr.strip() == (
+        "bag_record: cannot start: cannot create the output directory '/dev/null/rec': Not a directory")
 
 
 def test_bad_parameters_are_refused(tmp_path: Path) -> None:
-    args = [
-        str(EXE / "bag_record"),
-        "--ros-args",
-        "-p",
-        f"output:={tmp_path / 'x'}",
-        "-p",
-        "compression:=rar",
-    ]
-    proc = subprocess.run(args, capture_output=True, text=True, timeout=60, env=dict(os.environ), check=False)
+    def run(*params: str) -> subprocess.CompletedProcess[str]:
+        args = [str(EXE / "bag_record"), "--ros-args", "-p", f"output:={tmp_path / 'x'}", *params]
+        return subprocess.run(args, capture_output=True, text=True, timeout=60, env=dict(os.environ),
+                              check=False)
+
+    proc = run("-p", "compression:=rar")
     assert proc.returncode == 2
     assert "parameter compression='rar' refused: allowed is one of none, zstd, lz4" in proc.stderr
-    assert "parameter topics is empty" in proc.stderr
+    assert "nothing to record: parameters all, topics and regex are all empty" in proc.stderr
+    proc = run("-p", "topic:=[/a]")  # a typo of topics
+    assert proc.returncode == 2 and "has no parameter 'topic'; it accepts" in proc.stderr
+    assert "topics" in proc.stderr.split("it accepts")[1]
+    proc = run("-p", "regex:=(")
+    assert proc.returncode == 2 and "parameter regex='(' refused: not a regular expression" in proc.stderr
+    assert not (tmp_path / "x").exists()

@@ -443,7 +443,7 @@ def test_playback_until_and_which_errors_are_parameters() -> None:
     from fingertip_sensors.bags.playback import BadParameterError, NothingToPlayError  # noqa: PLC0415
 
     assert playback_window(0, 10**9, 0.0, 0.0, until_ns=400).stop_ns == 401
-    with pytest.raises(BadParameterError, match="start_offset=2.0 refused: the bag spans 1.000000 s"):
+    with pytest.raises(BadParameterError, match=r"start_offset=2\.0 refused: the bag spans 1\.000000 s"):
         playback_window(0, 10**9, 2.0, 0.0)
     with pytest.raises(BadParameterError):
         select_topics(["/a"], include_regex="(")

@@ -39,13 +39,14 @@ def to_rclpy(qos: Qos) -> QoSProfile:
     def d(value: QosTime) -> Duration:
         return Duration(seconds=value.sec, nanoseconds=value.nsec)
 
-    history = HistoryPolicy(int(qos.history)) if int(qos.history) in (1, 2) else HistoryPolicy.KEEP_LAST
+    # rosbags' policies are plain enums: their values are rclpy's.
+    history = HistoryPolicy(qos.history.value) if qos.history.value in (1, 2) else HistoryPolicy.KEEP_LAST
     profile = QoSProfile(
         history=history,
         depth=max(int(qos.depth), 1),
-        reliability=ReliabilityPolicy(int(qos.reliability)),
-        durability=DurabilityPolicy(int(qos.durability)),
-        liveliness=LivelinessPolicy(int(qos.liveliness)),
+        reliability=ReliabilityPolicy(qos.reliability.value),
+        durability=DurabilityPolicy(qos.durability.value),
+        liveliness=LivelinessPolicy(qos.liveliness.value),
         avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions),
     )
     if qos.deadline.sec or qos.deadline.nsec:

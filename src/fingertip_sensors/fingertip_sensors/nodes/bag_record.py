@@ -175,10 +175,14 @@ class BagRecordNode(Node):
                 self._refuse(topic, f"type {msgtype}: {err}")
                 continue
             offers = [to_rosbags(i.qos_profile) for i in infos]
+            try:
+                profile = self._request_qos(topic, offers)
+                subscription = self.create_subscription(
+                    cls, topic, _never_called, profile, raw=True, callback_group=self._group)
+            except Exception as err:  # an override rclpy refuses must not end the recording
+                self._refuse(topic, f"cannot subscribe: {type(err).__name__}: {err}")
+                continue
             index = self.recorder.add_topic(topic, msgtype, msgdef, type_hash, offers)
-            subscription = self.create_subscription(
-                cls, topic, _never_called, self._request_qos(topic, offers), raw=True,
-                callback_group=self._group)
             self._subs.append((subscription, cls, index))
             self._subs_version += 1
             self._subscribed.add(topic)
