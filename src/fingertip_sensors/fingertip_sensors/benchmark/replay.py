@@ -3,17 +3,21 @@
 ``python -m fingertip_sensors.benchmark.replay`` (inside ``. scripts/env.sh``): replays a fresh bag
 of two 1 kHz WrenchStamped streams into the probe (``benchmark.probe``) in another process, once at
 rate 1 (timing error of each arrival against the recording) and once at each higher rate (loss,
-order).
+order). At rate 1 (looped, ``--passes``) the lateness of every arrival is also measured against
+when it was due: the replay reports when each pass began (``time.monotonic_ns``, the clock the
+probe stamps with), so the first message of each pass is judged on its own, not against itself.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import pickle
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +50,8 @@ def _write_bag(path: Path, seconds: float) -> None:
                 writer.write(topic, stamp + k * _PERIOD_NS // 4, encoder.encode(stamp, (value, 1.0, value)))
 
 
-def _run(bag: Path, tmp: Path, rate: float, expect: int) -> list[tuple[str, int, bytes]]:
+def _run(bag: Path, tmp: Path, rate: float, expect: int, passes: int = 1
+         ) -> tuple[list[tuple[str, int, bytes]], dict[str, Any]]:
     out = tmp / f"probe_{rate}.pkl"
     listen = [arg for topic in _STREAMS for arg in ("--topic", f"{topic}={_WRENCH}")]
     probe = subprocess.Popen(
@@ -65,12 +70,48 @@ def _run(bag: Path, tmp: Path, rate: float, expect: int) -> list[tuple[str, int,
             "wait_for_subscribers:=30.0",
             "-p",
             f"topics:=[{', '.join(_STREAMS)}]",
+            "-p",
+            f"loop:={'true' if passes > 1 else 'false'}",
+            "-p",
+            f"max_passes:={passes}",
+            "-p",
+            f"report_path:={tmp / 'report.json'}",
         ],
         check=True,
         capture_output=True,
     )
     probe.wait(timeout=90)
-    return list(pickle.loads(out.read_bytes()))
+    return list(pickle.loads(out.read_bytes())), json.loads((tmp / "report.json").read_text())
+
+
+def _lateness(got: list[tuple[str, int, bytes]], recorded: list[tuple[str, int, bytes]],
+              report: dict[str, Any], passes: int) -> str:
+    """Arrival against due time (pass start + bag time since the window start), per pass and topic."""
+    starts = report["pass_starts_monotonic_ns"]
+    lines, all_late = [], []
+    for k in range(passes):
+        firsts, late_pass = [], []
+        for topic in _STREAMS:
+            stamps = [r[1] for r in recorded if r[0] == topic]
+            n = len(stamps)
+            arrivals = [g[1] for g in got if g[0] == topic][k * n:(k + 1) * n]
+            due = starts[k] + np.array(stamps, dtype=np.float64) - report["window_start_ns"]
+            late = (np.array(arrivals, dtype=np.float64) - due) / 1e6
+            firsts.append(late[0])
+            late_pass.append(late)
+        late = np.concatenate(late_pass)
+        all_late.append(late)
+        lines.append(f"pass {k + 1}: first message of each stream {min(firsts):.3f} / {max(firsts):.3f} ms "
+                     f"late, median {np.median(late):.3f}")
+    late = np.concatenate(all_late)
+    jitter = np.abs(late - np.median(late))
+    return (
+        "\n  lateness against due time [ms] (pass start taken by the replay, arrival by the probe): "
+        + "; ".join(lines)
+        + f"\n  all arrivals: median {np.median(late):.3f}, p99 {np.percentile(late, 99):.3f}, "
+        f"max {late.max():.3f}; constant latency removed: median |e| {np.median(jitter):.3f}, "
+        f"p99 {np.percentile(jitter, 99):.3f}, max {jitter.max():.3f}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seconds", type=float, default=5.0, help="bag length [s]")
     parser.add_argument("--rates", type=float, nargs="*", default=[20.0, 40.0])
+    parser.add_argument("--passes", type=int, default=3, help="passes at rate 1 (first-message lateness)")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -86,28 +128,20 @@ def main(argv: list[str] | None = None) -> int:
         with open_bag(bag) as b:
             recorded = [(m.topic, m.timestamp, m.data) for m in b.messages()]
         for rate in [1.0, *args.rates]:
-            got = _run(bag, tmp, rate, len(recorded))
+            passes = args.passes if rate == 1.0 else 1
+            got, report = _run(bag, tmp, rate, passes * len(recorded), passes)
+            expected = recorded * passes
             per_topic_ok = all(
-                [x[2] for x in got if x[0] == t] == [x[2] for x in recorded if x[0] == t]
+                [x[2] for x in got if x[0] == t] == [x[2] for x in expected if x[0] == t]
                 for t in _STREAMS
             )
             line = (
-                f"rate {rate:5.1f}: published {len(recorded)}, received {len(got)}, "
-                f"lost {len(recorded) - len(got)}, "
+                f"rate {rate:5.1f}: published {len(expected)}, received {len(got)}, "
+                f"lost {len(expected) - len(got)}, "
                 f"per-topic order and bytes identical: {per_topic_ok}"
             )
-            if rate == 1.0 and len(got) == len(recorded):
-                arrival = np.array([g[1] for g in got], dtype=np.float64)
-                stamp = np.array([r[1] for r in recorded], dtype=np.float64)
-                rel = (arrival - arrival[0]) - (stamp - stamp[0])
-                offset = (arrival - stamp) - np.median(arrival - stamp)
-                line += (
-                    f"\n  timing error vs first message [ms]: median |e| {np.median(np.abs(rel)) / 1e6:.3f}, "
-                    f"p99 {np.percentile(np.abs(rel), 99) / 1e6:.3f}, max {np.abs(rel).max() / 1e6:.3f}"
-                    "\n  timing error, constant latency removed [ms]: "
-                    f"median |e| {np.median(np.abs(offset)) / 1e6:.3f}, "
-                    f"p99 {np.percentile(np.abs(offset), 99) / 1e6:.3f}, max {np.abs(offset).max() / 1e6:.3f}"
-                )
+            if rate == 1.0 and len(got) == len(expected):
+                line += _lateness(got, recorded, report, passes)
             print(line, flush=True)
     return 0
 
