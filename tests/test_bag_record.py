@@ -16,7 +16,9 @@ from typing import Any
 
 import pytest
 import rclpy
+import yaml
 from fingertip_sensors.bags.reader import BagError, open_bag
+from fingertip_sensors.bags.recorder import LOST_KEY
 from fingertip_sensors.bags.typestore import interface_dirs, make_typestore
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -174,7 +176,7 @@ def test_selection_qos_override_pause_resume_split_and_stop(
 ) -> None:
     out = tmp_path / "rec"
     overrides = tmp_path / "qos.yaml"
-    overrides.write_text(f"{SampleTopics.MICRO}:\n  reliability: best_effort\n  depth: 7\n")
+    overrides.write_text(f"{SampleTopics.MICRO}:\n  reliability: best_effort\n  depth: 1000\n")
     args = [str(EXE / "bag_record"), "--ros-args", "-p", f"output:={out}", "-p", "regex:=^/fingertip/",
             "-p", f"exclude_topics:=[{SampleTopics.EVENTS}]", "-p", "start_paused:=true",
             "-p", f"qos_profile_overrides_path:={overrides}"]
@@ -188,12 +190,11 @@ def test_selection_qos_override_pause_resume_split_and_stop(
             subs = [i for i in client.get_subscriptions_info_by_topic(SampleTopics.MICRO)
                     if i.node_name == "bag_record"]
         assert subs and subs[0].qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
-        # (the graph carries no history depth, so the override's depth 7 cannot be seen from here)
         assert call(client, "/bag_record/resume") == (True, "recording")
         assert call(client, "/bag_record/is_paused") == (True, "recording")
         report = play(source, tmp_path)
         wanted = sum(n for t, n in dict(report["topics"]).items() if t != SampleTopics.EVENTS)
-        assert wait_until_readable(out, wanted) == wanted
+        wait_until_readable(out, wanted, timeout=10.0)  # a best-effort stream may lose some: counted
         assert call(client, "/bag_record/split_bagfile") == (True, "writing rec_1.mcap")
         assert call(client, "/bag_record/stop") == (True, "stopping")
         assert recorder.wait(timeout=30) == 0
@@ -202,11 +203,21 @@ def test_selection_qos_override_pause_resume_split_and_stop(
         _, stderr = recorder.communicate()
     assert f"recording topics matching '^/fingertip/', except {SampleTopics.EVENTS} into {out}" in stderr
     assert "recording []" not in stderr
+    meta = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    lost = yaml.safe_load(meta["custom_data"][LOST_KEY])
     with open_bag(out) as rec, open_bag(source) as src:
         assert sorted(rec.topics) == sorted([SampleTopics.MICRO, SampleTopics.LOAD_CELL])
         assert [f.name for f in rec.files] == ["rec_0.mcap", "rec_1.mcap"] and not rec.problems
-        for topic in rec.topics:  # one replay's worth: the paused one left nothing
-            assert [m.data for m in rec.messages([topic])] == [m.data for m in src.messages([topic])]
+        for topic in rec.topics:  # one replay's worth (the paused one left nothing), every loss counted
+            recorded, sent = [m.data for m in rec.messages([topic])], [m.data for m in src.messages([topic])]
+            assert _in_order_within(recorded, sent)
+            assert len(recorded) + lost[topic]["dds"] + lost[topic]["buffer"] == len(sent)
+
+
+def _in_order_within(part: list[bytes], whole: list[bytes]) -> bool:
+    """Whether ``part`` is ``whole`` with some elements left out, order kept."""
+    rest = iter(whole)
+    return all(any(x == y for y in rest) for x in part)
 
 
 def test_snapshot_mode_writes_the_ring_on_request(source: Path, tmp_path: Path, client: Any) -> None:
