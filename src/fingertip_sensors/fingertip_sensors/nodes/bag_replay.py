@@ -292,6 +292,9 @@ class BagReplayNode(Node):
                         self._next_result.append(item.timestamp)
                         self._cond.notify_all()
                 item = reader.get()
+            if self._clock_out is not None and self.params["clock"] == "rate" and self._started:
+                # The timer may not fire between the last message and the end: /clock reaches it.
+                self._clock_out.publish(_clock_msg(self._clock_now()))
             self._wait_for_acks()
         except Exception as err:  # a failure in the thread must still end the process with a reason
             self.get_logger().error(f"playback failed: {type(err).__name__}: {err}")
