@@ -91,7 +91,7 @@ def test_the_shipped_sessions_start_only_what_they_need(tmp_path: Path) -> None:
     assert {"bag_replay", "slip_detector", "sensor_emulator", *DRIVERS} <= {
         s.executable for s in simulated.skipped
     }
-    assert simulated.end == "duration" and simulated.duration == load_scene("paper").duration
+    assert simulated.end == "duration" and simulated.duration == load_scene("paper").duration + 0.5
     model = simulated.node("model_node")
     assert model is not None and model.parameter("motion") == "scene" and model.parameter("mu") == "scene"
 

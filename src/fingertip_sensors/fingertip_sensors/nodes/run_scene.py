@@ -110,6 +110,7 @@ class Capture:
         self.model_load: list[list[float | None]] = []
         self.connected: set[str] = set()
         self.detector_state: dict[str, str] = {}
+        self.since = -math.inf  # model outputs stamped before this are of an earlier run
 
 
 class RunnerNode(Node):
@@ -147,7 +148,7 @@ class RunnerNode(Node):
 
     def _on_contact(self, msg: ContactSummary) -> None:
         cap = self.capture
-        if cap is not None:
+        if cap is not None and _stamp(msg.header) >= cap.since:
             with cap.lock:
                 cap.contact.append(
                     [
@@ -162,7 +163,7 @@ class RunnerNode(Node):
 
     def _on_model(self, msg: WrenchStamped, field: str) -> None:
         cap = self.capture
-        if cap is not None:
+        if cap is not None and _stamp(msg.header) >= cap.since:
             f = msg.wrench.force
             with cap.lock:
                 getattr(cap, field).append([_stamp(msg.header), _num(f.x), _num(f.z)])
@@ -241,6 +242,7 @@ class Child:
         self.get_parameters = runner.create_client(GetParameters, f"/{launch.name}/get_parameters")
         self.set_parameters = runner.create_client(SetParameters, f"/{launch.name}/set_parameters")
         self.resume = runner.create_client(Trigger, f"/{launch.name}/resume")
+        self.reset = runner.create_client(Trigger, f"/{launch.name}/reset")
         self.log_path = log
         self.log: IO[str] = log.open("w", encoding="utf-8")
         self.argv = [str(exe), *launch.arguments()]
@@ -401,6 +403,32 @@ class Session:
             before = now
         return time.monotonic() - start
 
+    def _restart_script(self, model: Child) -> None:
+        """The model alone plays its scene's drag from the node's start; once every consumer of its
+        outputs is subscribed, ``~/reset`` plays it again from the start, all of it heard."""
+        wanted: dict[str, int] = {}
+        for n in self.plan.nodes:
+            for t in n.inputs:
+                wanted[t] = wanted.get(t, 0) + 1
+        contact = topics.absolute(topics.CONTACT)
+        need = wanted.get(contact, 0) + 1  # and the runner's own subscription
+        deadline = time.monotonic() + 20.0
+        while self.runner.count_subscribers(contact) < need and time.monotonic() < deadline:
+            time.sleep(0.02)
+        time.sleep(0.3)  # the model's side of the matching, as for the replay
+        before = time.time()
+        reply = self.runner.call(model.reset, Trigger.Request(), 10.0)
+        if reply is None or not reply.success:
+            raise SessionError("model_node did not answer ~/reset within 10 s")
+        cap = self.runner.capture
+        assert cap is not None
+        with cap.lock:
+            # What the model said before the reset belongs to the drag it began at its start.
+            cap.t0 = before
+            for rows in (cap.contact, cap.model_micro, cap.model_load):
+                rows[:] = [r for r in rows if r[0] is not None and r[0] >= before]
+            cap.since = before
+
     def _resume_replay(self, replay: Child) -> None:
         reply = self.runner.call(replay.resume, Trigger.Request(), 10.0)
         if reply is None or not reply.success:
@@ -461,6 +489,9 @@ class Session:
             if plan.synchronised_start:
                 self._synchronised_start()
                 capture.t0 = time.time()
+            model = next((c for c in self.children if c.launch.role == "model"), None)
+            if model is not None and model.launch.parameter("motion") == "scene":
+                self._restart_script(model)
             source: Child | None = None
             if replay is not None:
                 self._wait_subscribers(replay)

@@ -402,7 +402,8 @@ def plan_session(run: RunFile, out_dir: Path, *, cwd: Path | None = None) -> Ses
     elif duration > 0:
         end = "duration"
     elif src.kind == "none":
-        end, duration = "duration", scene.duration
+        # The scene's drag, and half a second for its last outputs to arrive.
+        end, duration = "duration", scene.duration + 0.5
     return SessionPlan(
         run,
         out_dir,
