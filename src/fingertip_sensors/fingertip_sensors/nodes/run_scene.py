@@ -368,21 +368,21 @@ class Session:
                 if self.runner.call(child.get_parameters, GetParameters.Request(), 0.2) is not None:
                     child.ready_s = round(time.monotonic() - child.started, 3)
 
-    def _wait_subscribers(self, launch: NodeLaunch) -> None:
-        """Every consumer's subscription to what the replay plays is discovered before it plays."""
+    def _wait_subscribers(self, streams: Sequence[str]) -> None:
+        """Every consumer's subscription to ``streams`` is discovered, and a publisher of each,
+        before data flows (the replay plays, the emulated rig starts)."""
         wanted: dict[str, int] = {}
         for n in self.plan.nodes:
             for t in n.inputs:
                 wanted[t] = wanted.get(t, 0) + 1
-        played = (launch.parameter("topics") or "[]").strip("[]").split(",")
         deadline = time.monotonic() + 20.0
-        for topic in played:
+        for topic in streams:
             need = wanted.get(topic, 0)
             while time.monotonic() < deadline and (
                 self.runner.count_subscribers(topic) < need or self.runner.count_publishers(topic) < 1
             ):
                 time.sleep(0.02)
-        # The runner has seen both ends of every stream; the replay's own matching is a hand-shake
+        # The runner has seen both ends of every stream; the nodes' own matching is a hand-shake
         # behind that.
         time.sleep(0.3)
 
@@ -435,7 +435,15 @@ class Session:
             raise SessionError("bag_replay did not answer ~/resume within 10 s")
 
     def _synchronised_start(self) -> None:
-        """The emulated rig: drivers on their links, then both emulators and the stage at once."""
+        """The emulated rig: drivers on their links and their consumers subscribed, then both
+        emulators and the stage at once."""
+        self._wait_subscribers(
+            [
+                topics.absolute(t)
+                for t in (topics.MICRO_SENSOR, topics.LOAD_CELL, topics.STAGE)
+                if any(topics.absolute(t) in n.inputs for n in self.plan.nodes)
+            ]
+        )
         drivers = [c.launch.name for c in self.children if c.launch.role == "driver"]
         deadline = time.monotonic() + 30.0
         assert self.runner.capture is not None
@@ -494,7 +502,7 @@ class Session:
                 self._restart_script(model)
             source: Child | None = None
             if replay is not None:
-                self._wait_subscribers(replay)
+                self._wait_subscribers((replay.parameter("topics") or "[]").strip("[]").split(","))
                 self.phases["settled"] = self._settle()
                 source = next(c for c in self.children if c.launch is replay)
                 self._resume_replay(source)

@@ -60,6 +60,9 @@ _MODEL_OUTPUTS = (topics.CONTACT, topics.MODEL_MICRO_SENSOR, topics.MODEL_LOAD_C
 _SENSOR_TOPIC = {"micro_sensor": topics.MICRO_SENSOR, "load_cell": topics.LOAD_CELL}
 _DRIVER = {"micro_sensor": "micro_sensor_driver", "load_cell": "pd3_driver"}
 _EMULATED = {"micro_sensor": "micro_sensor", "load_cell": "pd3"}
+# bags/README.md: micro sensor shear noise 50 uN, load cell 2 mN; in counts of the shipped
+# calibrations (7.45e-8 N and 3.81e-4 N per count on force.x).
+_EMULATOR_NOISE_COUNTS = {"micro_sensor": 670.0, "load_cell": 5.0}
 
 
 @dataclass(frozen=True)
@@ -190,9 +193,10 @@ def plan_session(run: RunFile, out_dir: Path, *, cwd: Path | None = None) -> Ses
                         ("link_path", str(link)),
                         ("source", "model"),
                         ("model_scene", scene_arg),
-                        # A/D noise as a real sensor has: a noiseless plateau repeats one reading,
-                        # which the detector takes for an axis pinned at its range (saturated).
-                        ("noise_counts", "2.0"),
+                        # Noise as the bundled bags' sensor models have it: without, a plateau
+                        # repeats one reading (the detector takes it for a saturated axis), and
+                        # with the A/D's own 2 counts the plateau test fires at small wiggles.
+                        ("noise_counts", _float(_EMULATOR_NOISE_COUNTS[sensor])),
                         ("seed", str(1 + len(nodes))),
                         ("silent", "true"),
                     ),
