@@ -75,6 +75,10 @@ PD3 = SensorProfile(
 )
 
 
+# Keep-last depth of the wrench publisher; tests/multihost measure what it carries and costs.
+HISTORY_DEPTH = 5000
+
+
 def _non_empty(value: Any) -> str | None:
     return None if isinstance(value, str) and value.strip() else "a non-empty string"
 
@@ -114,6 +118,16 @@ def _specs(profile: SensorProfile) -> list[ParameterSpec]:
         ParameterSpec("tare_samples", 100, "Samples averaged by ~/tare [1]", False, low=1, high=100_000),
         ParameterSpec("tare_on_start", False, "Tare once the first samples arrive"),
         ParameterSpec("diagnostics_period", 1.0, "Period of /diagnostics reports [s]", low=0.1, high=60.0),
+        ParameterSpec(
+            "history_depth",
+            HISTORY_DEPTH,
+            "Samples the reliable wrench publisher keeps for readers that have not acknowledged them "
+            "[samples], 1..1000000: a reliable reader on another host (a recorder) loses nothing in "
+            "a link outage shorter than about history_depth / sample_rate - 0.2 s; the default 5000 "
+            "carries 4.8 s at 1 kHz and takes about 3.5 MB (0.7 KB per sample) while full",
+            low=1,
+            high=1_000_000,
+        ),
     ]
 
 
@@ -140,7 +154,9 @@ class DriverNode(Node):
         self._fields: Sequence[str] = self.calibration.outputs
         self._cdr = WrenchCdr(p["frame_id"], self._fields)
         self.params.on_change = self._on_parameter
-        self._publisher = self.create_publisher(WrenchStamped, profile.topic, qos.SENSOR_PUBLISHER)
+        self._publisher = self.create_publisher(
+            WrenchStamped, profile.topic, qos.profile(topics.QosChoice("reliable", p["history_depth"]))
+        )
         self._diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         services = MutuallyExclusiveCallbackGroup()
         self.create_service(Trigger, "~/tare", self._tare, callback_group=services)
