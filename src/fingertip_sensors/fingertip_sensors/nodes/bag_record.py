@@ -71,7 +71,19 @@ _SPECS = [
         low=0.0,
         high=math.inf,
     ),
-    ParameterSpec("depth", 1000, "subscription queue depth [messages], >= 1", low=1, high=math.inf),
+    # Keep all by default: after an outage a reliable publisher resends its whole backlog at once,
+    # faster than this Python recorder writes; a keep-last queue would drop (and acknowledge) what
+    # it has not written yet. Fast DDS bounds a keep-all queue (max_samples, 5000 by default,
+    # 100 000 in config/fastdds_two_hosts.xml); beyond it the reader stops acknowledging and the
+    # publisher's own history must hold the rest.
+    ParameterSpec(
+        "depth",
+        0,
+        "subscription queue depth [messages], >= 0; 0: keep all (nothing a reliable publisher sends "
+        "is dropped by the recorder's queue)",
+        low=0,
+        high=math.inf,
+    ),
 ]
 
 
