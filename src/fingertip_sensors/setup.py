@@ -11,6 +11,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml", "README.md"]),
         (f"share/{PACKAGE}/config", ["config/micro_sensor.yaml", "config/pd3.yaml"]),
+        (f"share/{PACKAGE}/config", ["config/fastdds_two_hosts.xml"]),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
