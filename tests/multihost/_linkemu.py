@@ -1,0 +1,106 @@
+"""The emulated wire between two lab hosts: forwards Ethernet frames between two interfaces,
+dropping and delaying them as ``tc netem delay D J loss L`` on each end would.
+
+Run inside the lab's wire namespace (which holds nothing but the two interfaces) as
+``python _linkemu.py IF_A IF_B``. It prints ``ready`` once both packet sockets are bound, then
+takes one JSON command per line on stdin and answers one JSON line on stdout:
+
+* ``{"loss": L, "delay": D, "jitter": J, "seed": S}``: from now on each frame, in each direction,
+  is dropped with probability L, else sent D + U(-J, J) seconds after it arrived (independent
+  draws, so frames reorder as netem reorders them when J > 0); the answer is the new setting.
+* ``{"stats": true}``: frames forwarded and dropped per direction.
+
+It stops at the end of stdin. Pure standard library (AF_PACKET raw sockets), so it needs no
+kernel module beyond what veth and packet sockets need.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import heapq
+import json
+import random
+import select
+import socket
+import sys
+import time
+
+ETH_P_ALL = 0x0003
+PACKET_OUTGOING = 4
+SOL_PACKET = 263
+PACKET_IGNORE_OUTGOING = 23
+
+
+def bind(interface: str) -> socket.socket:
+    sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_ALL))
+    sock.bind((interface, 0))
+    # Frames this wire itself sends must not come back to it as input.
+    with contextlib.suppress(OSError):  # older kernels: filtered by packet type below
+        sock.setsockopt(SOL_PACKET, PACKET_IGNORE_OUTGOING, 1)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
+    sock.setblocking(False)
+    return sock
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) != 2:
+        print("usage: _linkemu.py IF_A IF_B", file=sys.stderr)
+        return 2
+    sockets = [bind(argv[0]), bind(argv[1])]
+    other = {sockets[0].fileno(): sockets[1], sockets[1].fileno(): sockets[0]}
+    direction = {sockets[0].fileno(): "a_to_b", sockets[1].fileno(): "b_to_a"}
+    stats = {d: {"forwarded": 0, "dropped": 0, "send_errors": 0} for d in direction.values()}
+    loss, delay, jitter = 0.0, 0.0, 0.0
+    rng = random.Random(1)
+    pending: list[tuple[float, int, socket.socket, bytes, str]] = []
+    order = 0
+    stdin = sys.stdin.fileno()
+    print("ready", flush=True)
+    while True:
+        now = time.monotonic()
+        timeout = max(0.0, pending[0][0] - now) if pending else 1.0
+        readable, _, _ = select.select([*sockets, stdin], [], [], timeout)
+        for ready in readable:
+            if ready == stdin:
+                line = sys.stdin.readline()
+                if not line:
+                    return 0
+                command = json.loads(line)
+                if command.get("stats"):
+                    print(json.dumps(stats), flush=True)
+                    continue
+                loss, delay = float(command["loss"]), float(command["delay"])
+                jitter = float(command["jitter"])
+                rng.seed(int(command.get("seed", 1)))
+                print(json.dumps({"loss": loss, "delay": delay, "jitter": jitter}), flush=True)
+                continue
+            key = ready.fileno()
+            out, way = other[key], direction[key]
+            arrived = time.monotonic()
+            while True:
+                try:
+                    frame, address = ready.recvfrom(1 << 18)
+                except BlockingIOError:
+                    break
+                if address[2] == PACKET_OUTGOING:
+                    continue
+                if loss and rng.random() < loss:
+                    stats[way]["dropped"] += 1
+                    continue
+                wait = delay + (rng.uniform(-jitter, jitter) if jitter else 0.0)
+                order += 1
+                heapq.heappush(pending, (arrived + max(0.0, wait), order, out, frame, way))
+        now = time.monotonic()
+        while pending and pending[0][0] <= now:
+            _, _, out, frame, way = heapq.heappop(pending)
+            try:
+                out.send(frame)
+                stats[way]["forwarded"] += 1
+            except OSError:
+                # The far end is down (a cut): the frame is lost, as on a real wire.
+                stats[way]["send_errors"] += 1
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
