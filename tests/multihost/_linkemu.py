@@ -5,9 +5,11 @@ Run inside the lab's wire namespace (which holds nothing but the two interfaces)
 ``python _linkemu.py IF_A IF_B``. It prints ``ready`` once both packet sockets are bound, then
 takes one JSON command per line on stdin and answers one JSON line on stdout:
 
-* ``{"loss": L, "delay": D, "jitter": J, "seed": S}``: from now on each frame, in each direction,
-  is dropped with probability L, else sent D + U(-J, J) seconds after it arrived (independent
-  draws, so frames reorder as netem reorders them when J > 0); the answer is the new setting.
+* ``{"loss": L, "delay": D, "jitter": J, "reorder": R, "seed": S}``: from now on each frame, in
+  each direction, is dropped with probability L, else sent D + U(-J, J) seconds after it arrived.
+  With R true the draws are independent, so frames overtake each other as with netem's default;
+  with R false a frame never leaves before the one ahead of it (netem with a rate or a pfifo
+  child: the delay varies, the order is kept). The answer is the new setting.
 * ``{"stats": true}``: frames forwarded and dropped per direction.
 
 It stops at the end of stdin. Pure standard library (AF_PACKET raw sockets), so it needs no
@@ -43,6 +45,23 @@ def bind(interface: str) -> socket.socket:
     return sock
 
 
+def without_udp_checksum(frame: bytes) -> bytes:
+    """The frame with an IPv4 UDP datagram's checksum set to 0 ("none", allowed over IPv4).
+
+    The sending host's veth leaves the UDP checksum to the hardware (checksum offload), so the
+    frame as captured here carries only a partial sum; sent on as it is, the far host would drop
+    it as corrupt.
+    """
+    if len(frame) < 42 or frame[12:14] != b"\x08\x00" or frame[23] != 17:
+        return frame
+    if (frame[20] & 0x1F) or frame[21]:  # not the first fragment: no UDP header here
+        return frame
+    udp = 14 + (frame[14] & 0x0F) * 4
+    out = bytearray(frame)
+    out[udp + 6 : udp + 8] = b"\x00\x00"
+    return bytes(out)
+
+
 def main(argv: list[str]) -> int:
     if len(argv) != 2:
         print("usage: _linkemu.py IF_A IF_B", file=sys.stderr)
@@ -51,7 +70,8 @@ def main(argv: list[str]) -> int:
     other = {sockets[0].fileno(): sockets[1], sockets[1].fileno(): sockets[0]}
     direction = {sockets[0].fileno(): "a_to_b", sockets[1].fileno(): "b_to_a"}
     stats = {d: {"forwarded": 0, "dropped": 0, "send_errors": 0} for d in direction.values()}
-    loss, delay, jitter = 0.0, 0.0, 0.0
+    loss, delay, jitter, reorder = 0.0, 0.0, 0.0, True
+    last_due = {way: 0.0 for way in direction.values()}
     rng = random.Random(1)
     pending: list[tuple[float, int, socket.socket, bytes, str]] = []
     order = 0
@@ -71,9 +91,10 @@ def main(argv: list[str]) -> int:
                     print(json.dumps(stats), flush=True)
                     continue
                 loss, delay = float(command["loss"]), float(command["delay"])
-                jitter = float(command["jitter"])
+                jitter, reorder = float(command["jitter"]), bool(command.get("reorder", True))
                 rng.seed(int(command.get("seed", 1)))
-                print(json.dumps({"loss": loss, "delay": delay, "jitter": jitter}), flush=True)
+                print(json.dumps({"loss": loss, "delay": delay, "jitter": jitter, "reorder": reorder}),
+                      flush=True)
                 continue
             key = ready.fileno()
             out, way = other[key], direction[key]
@@ -88,9 +109,11 @@ def main(argv: list[str]) -> int:
                 if loss and rng.random() < loss:
                     stats[way]["dropped"] += 1
                     continue
-                wait = delay + (rng.uniform(-jitter, jitter) if jitter else 0.0)
+                due = arrived + max(0.0, delay + (rng.uniform(-jitter, jitter) if jitter else 0.0))
+                if not reorder:
+                    due = last_due[way] = max(due, last_due[way])
                 order += 1
-                heapq.heappush(pending, (arrived + max(0.0, wait), order, out, frame, way))
+                heapq.heappush(pending, (due, order, out, without_udp_checksum(frame), way))
         now = time.monotonic()
         while pending and pending[0][0] <= now:
             _, _, out, frame, way = heapq.heappop(pending)

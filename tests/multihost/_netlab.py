@@ -41,12 +41,22 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 EXE = ROOT / "install/fingertip_sensors/lib/fingertip_sensors"
 PROFILE = ROOT / "src/fingertip_sensors/config/fastdds_two_hosts.xml"
 HERE = Path(__file__).resolve().parent
 SUBNET = "10.77.0"
 ADDRESSES = {"a": f"{SUBNET}.1", "b": f"{SUBNET}.2"}
+
+
+# Runs that only give a figure to compare with (a clean link, Fast DDS's default announcement
+# period): left out of CI for time, run with FINGERTIP_MULTIHOST_COMPARE=1.
+comparison = pytest.mark.skipif(
+    os.environ.get("FINGERTIP_MULTIHOST_COMPARE") != "1",
+    reason="a comparison run for the README's figures; FINGERTIP_MULTIHOST_COMPARE=1 runs it",
+)
 
 
 class Registry(Protocol):
@@ -321,10 +331,13 @@ class Lab:
         self._wait_link_up()
         return time.monotonic_ns()
 
-    def impair(self, loss: float = 0.0, delay_s: float = 0.0, jitter_s: float = 0.0, seed: int = 1) -> None:
+    def impair(self, loss: float = 0.0, delay_s: float = 0.0, jitter_s: float = 0.0, reorder: bool = True,
+               seed: int = 1) -> dict[str, Any]:
         """Loss (per packet, each direction) and delay uniform in delay +- jitter, as ``tc netem
-        delay D J loss L`` on both ends would; only on the emulated wire."""
-        self._wire_command({"loss": loss, "delay": delay_s, "jitter": jitter_s, "seed": seed})
+        delay D J loss L`` on both ends would (``reorder=False``: the order kept, as netem with a
+        rate); only on the emulated wire."""
+        return self._wire_command({"loss": loss, "delay": delay_s, "jitter": jitter_s, "reorder": reorder,
+                                   "seed": seed})
 
     def wire_stats(self) -> dict[str, Any]:
         """Frames the emulated wire forwarded and dropped, per direction."""

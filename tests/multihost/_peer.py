@@ -41,6 +41,8 @@ QOS = {
     "best_effort": QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
                               history=HistoryPolicy.KEEP_LAST),
     "keep_all": QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL),
+    # Only the newest: what it takes is fresh even when the loaded machine holds this process up.
+    "latest": QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST),
 }
 
 

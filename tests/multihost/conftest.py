@@ -41,7 +41,9 @@ def figures(request: pytest.FixtureRequest) -> Callable[..., None]:
     """``figures(**values)``: print the measured figures of this test and keep them for the README."""
 
     def record(**values: Any) -> None:
-        line = json.dumps({"test": request.node.name, **values}, sort_keys=True)
+        # The machine's load goes with every figure: the timings here depend on it.
+        load = [round(x, 1) for x in os.getloadavg()]
+        line = json.dumps({"test": request.node.name, "load_average": load, **values}, sort_keys=True)
         print(f"FIGURES {line}")
         target = os.environ.get("FINGERTIP_MULTIHOST_FIGURES")
         if target:

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from _netlab import PROFILE, Lab, peer_result, peer_status, wait_peer
+from _netlab import PROFILE, Lab, comparison, peer_result, peer_status, wait_peer
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.multihost]
 
@@ -49,7 +49,8 @@ def wait_whole(out: Path, whole: bool, what: str, timeout: float = 30.0) -> None
         time.sleep(0.05)
 
 
-@pytest.mark.parametrize("announce_s", [0.5, 3.0], ids=["shipped_0.5s", "fastdds_default_3s"])
+@pytest.mark.parametrize("announce_s", [pytest.param(0.5, id="shipped_0.5s"),
+                                        pytest.param(3.0, id="fastdds_default_3s", marks=comparison)])
 def test_after_a_cut_longer_than_the_lease_the_hosts_find_each_other_again(
     make_lab: Callable[..., Lab], figures: Callable[..., None], tmp_path: Path, announce_s: float
 ) -> None:

@@ -1,0 +1,195 @@
+"""A lossy, slow link between the sensors' host and the detector's: 5 % loss and 20 ms +- 10 ms
+delay each way (as ``tc netem delay 20ms 10ms loss 5%`` would set; the emulated wire applies it,
+see _netlab), either keeping the packets' order (netem with a rate or a pfifo child, a FIFO link)
+or letting them overtake each other (netem's default with jitter). ``bag_replay`` on host a plays
+four bundled trials one after the other (15 s, the issue's 30 s shortened for CI) as the drivers
+would publish them (reliable, keep last 5000); ``slip_detector`` and ``bag_record`` run on host b;
+the warnings are heard on both hosts.
+
+Asserted, on either link: the recorder on the far side has every replayed message, byte for byte
+and in order, and the warnings heard back on host a are exactly those heard on host b; on the
+order-keeping link the detector raises gross-slip warnings. Measured: how long after its evidence
+sample was published each warning arrived, on host b and back on host a; how many load-cell
+samples a sensor-data (best-effort) subscriber on host b got; how the live warnings compare with
+``fingertip-detect`` on the same bag."""
+
+from __future__ import annotations
+
+import json
+import statistics
+import struct
+import subprocess
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+from _netlab import EXE, ROOT, Lab, comparison, peer_result, peer_status, stamp_ns, unavailable
+from fingertip_sensors.bags.qos import rosbags_qos
+from fingertip_sensors.bags.reader import BagError, open_bag
+from fingertip_sensors.bags.writer import McapBagWriter
+
+from fingertip_model import topics
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.multihost]
+
+MS = 1_000_000
+SENSORS = [topics.absolute(t) for t in (topics.MICRO_SENSOR, topics.LOAD_CELL, topics.STAGE)]
+WARNINGS = topics.absolute(topics.SLIP_WARNING)
+TRIALS = ["paper", "mu_high", "speed_4mms", "depth_1p5mm"]
+TIP = {"name": "paper (believed)", "radius": "10 mm", "dr": "1 mm", "dr0": "1 mm", "l0": "1 mm",
+       "youngs_modulus": "0.2032 MPa", "density": "1100 kg/m^3"}
+LOSS, DELAY_S, JITTER_S = 0.05, 0.020, 0.010
+
+
+def compose(out: Path, trials: list[str], gap_ns: int = 1_000_000_000) -> None:
+    """The trials one after another, 1 s apart, every stamp moved with its trial; offered as the
+    drivers now offer (reliable, keep last 5000)."""
+    writer = McapBagWriter(out)
+    start, offset = 0, 0
+    for i, name in enumerate(trials):
+        with open_bag(ROOT / "bags" / name) as bag:
+            if i == 0:
+                start = bag.start_ns
+                for topic in SENSORS:
+                    info = bag.topics[topic]
+                    writer.add_topic(topic, info.msgtype, info.msgdef, info.type_hash,
+                                     [rosbags_qos(topics.QosChoice("reliable", 5000))])
+            shift = start + offset - bag.start_ns
+            for message in bag.messages(SENSORS):
+                data = bytearray(message.data)
+                moved = stamp_ns(message.data) + shift
+                struct.pack_into("<iI", data, 4, moved // 1_000_000_000, moved % 1_000_000_000)
+                writer.write(message.topic, message.timestamp + shift, bytes(data))
+            offset += bag.end_ns - bag.start_ns + gap_ns
+    writer.close()
+
+
+def by_topic(path: Path) -> dict[str, list[bytes]]:
+    """Every message's bytes per topic, in order ({} while the bag cannot be read yet)."""
+    try:
+        with open_bag(path) as bag:
+            out: dict[str, list[bytes]] = {t: [] for t in bag.topics}
+            for message in bag.messages():
+                out[message.topic].append(message.data)
+            return out
+    except BagError:
+        return {}
+
+
+def wait_for(condition: Callable[[], bool], what: str, timeout: float = 120.0,
+             period: float = 1.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(period)
+
+
+def latencies(warnings: list[dict[str, Any]], reference: dict[str, Any]) -> list[float]:
+    """For each warning, arrival minus when its evidence sample was published on host a [ms].
+
+    The replay publishes on the bag's schedule; host a's own subscriber of the newest sample sees
+    a load-cell sample a little after it was published, never before, so the least
+    (arrival - stamp) over the second around a warning is when samples of that stamp went out."""
+    pairs = list(zip(reference["stamps_ns"], reference["arrivals_ns"], strict=True))
+    out = []
+    for w in warnings:
+        near = [t - s for s, t in pairs if abs(s - w["stamp_ns"]) < 500 * MS]
+        out.append(round((w["arrival_ns"] - (w["stamp_ns"] + min(near))) / MS, 1))
+    return out
+
+
+@pytest.fixture(scope="module")
+def trial(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, list[dict[str, Any]]]:
+    """The composed bag, the fingertip file and fingertip-detect's warnings on the bag."""
+    if (why := unavailable()) is not None:
+        pytest.skip(f"multi-host tests skipped: {why}")
+    folder = tmp_path_factory.mktemp("trial")
+    bag, tip, offline = folder / "trial", folder / "tip.yaml", folder / "offline.jsonl"
+    compose(bag, TRIALS)
+    tip.write_text("".join(f"{k}: {v}\n" for k, v in TIP.items()))
+    subprocess.run([str(EXE / "fingertip-detect"), str(bag), "--fingertip", str(tip), "--out", str(offline)],
+                   check=True, timeout=300, capture_output=True)
+    return bag, tip, [json.loads(line) for line in offline.read_text().splitlines()]
+
+
+@pytest.mark.parametrize(
+    ("impaired", "reorder"),
+    [pytest.param(False, False, id="clean", marks=comparison),
+     pytest.param(True, False, id="order_kept"),
+     pytest.param(True, True, id="netem_reordering")],
+)
+def test_over_a_lossy_slow_link_nothing_reliable_is_lost_and_the_warnings_come_back(
+    make_lab: Callable[..., Lab], figures: Callable[..., None],
+    trial: tuple[Path, Path, list[dict[str, Any]]], impaired: bool, reorder: bool,
+) -> None:
+    bag, tip, expected = trial
+    lab = make_lab(wire="emulated")
+    w = lab.workdir
+    if impaired:
+        lab.impair(loss=LOSS, delay_s=DELAY_S, jitter_s=JITTER_S, reorder=reorder)
+
+    record, report = w / "record", w / "replay.json"
+    near_out, far_out, ref_out, data_out = (w / f"{n}.json" for n in ("near", "far", "reference", "data"))
+    detector = lab.node("b", "slip_detector", [f"fingertip:={tip}"])
+    recorder = lab.node("b", "bag_record", [f"output:={record}", f"topics:={[*SENSORS, WARNINGS]}"])
+    near = lab.peer("b", "near", near_out, "--warnings")
+    # What a sensor-data (best-effort) subscriber on host b gets; a peer of its own, so that the
+    # warnings' peer is never busy with samples when a warning arrives.
+    sensor_data = lab.peer("b", "sensor_data", data_out, "--count", SENSORS[1])
+    far = lab.peer("a", "far", far_out, "--warnings", "--expect-nodes", "slip_detector,bag_record,near",
+                   "--expect-subscriber", SENSORS[1])
+    # When samples go out on host a: the newest, taken whenever this peer gets the CPU.
+    reference = lab.peer("a", "reference", ref_out, "--count", SENSORS[1], "--qos", "latest")
+    wait_for(lambda: peer_status(far_out).get("whole") is True, "host a to see host b's nodes", 90.0, 0.1)
+    # wait_for_subscribers is met by the detector alone; the recorder subscribes only once it has
+    # seen the replay's publishers, across the slow link: the delay gives it time to.
+    replay = lab.node("a", "bag_replay", [f"bag:={bag}", "wait_for_subscribers:=30.0", "delay:=3.0",
+                                          f"topics:={SENSORS}", f"report_path:={report}"])
+    assert replay.popen.wait(timeout=180) == 0, replay.text()
+    published = json.loads(report.read_text())["topics"]
+    source = by_topic(bag)
+    assert {t: len(source[t]) for t in SENSORS} == {t: published[t] for t in SENSORS}, published
+    wait_for(lambda: all(len(by_topic(record).get(t, [])) >= len(source[t]) for t in SENSORS),
+             "the recorder to have every replayed message")
+    # The last warnings: none may still be on their way back to host a.
+    wait_for(lambda: peer_status(far_out).get("warnings") == peer_status(near_out).get("warnings"),
+             "host a to hear every warning host b heard", 30.0, 0.2)
+    time.sleep(1.0)
+    wire = lab.wire_stats()
+    for process in (recorder, near, far, reference, sensor_data, detector):
+        assert process.stop() == 0, process.text()
+    recorded = by_topic(record)
+    heard_b, heard_a = peer_result(near_out)["warnings"], peer_result(far_out)["warnings"]
+    ref = peer_result(ref_out)
+
+    def key(w: dict[str, Any]) -> tuple[int, int, int]:
+        return (w["stamp_ns"], w["kind"], w["source"])
+
+    live = [key(x) for x in heard_b]
+    offline_keys = [(round(e["stamp"] * 1e9), e["kind"], e["source"]) for e in expected]
+    matched = sum(1 for s, k, src in live if any(k == ok and src == osrc and abs(s - os) < 50 * MS
+                                                   for os, ok, osrc in offline_keys))
+    lat_b, lat_a = latencies(heard_b, ref), latencies(heard_a, ref)
+    figures(
+        loss=LOSS * impaired, delay_ms=DELAY_S * 1e3 * impaired, jitter_ms=JITTER_S * 1e3 * impaired,
+        reorder=reorder,
+        best_effort_load_cell_samples_on_b=len(peer_result(data_out)["stamps_ns"]),
+        bag_s=round((stamp_ns(source[SENSORS[1]][-1]) - stamp_ns(source[SENSORS[1]][0])) / 1e9, 1),
+        replayed={t: published[t] for t in SENSORS},
+        recorded={t: len(recorded.get(t, [])) for t in [*SENSORS, WARNINGS]},
+        wire=wire,
+        warnings_on_b=len(heard_b), warnings_on_a=len(heard_a), offline_warnings=len(expected),
+        live_matching_offline_within_50ms=matched,
+        latency_on_b_ms=lat_b, latency_back_on_a_ms=lat_a,
+        latency_on_b_ms_median=statistics.median(lat_b) if lat_b else None,
+        latency_back_on_a_ms_median=statistics.median(lat_a) if lat_a else None,
+    )
+    for topic in SENSORS:
+        assert recorded[topic] == source[topic], f"{topic}: the far recorder's copy differs"
+    assert [key(x) for x in heard_a] == live
+    assert len(recorded.get(WARNINGS, [])) == len(heard_b)
+    if not reorder:  # on a reordering link the detector's best-effort input is mostly gone
+        assert any(kind == 2 for _, kind, _ in live), "no gross-slip warning at all"  # KIND_GROSS_SLIP
