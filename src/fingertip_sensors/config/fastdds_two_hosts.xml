@@ -9,10 +9,14 @@
 <dds xmlns="http://www.eprosima.com">
   <profiles>
     <transport_descriptors>
-      <!-- UDP only. Fast DDS would otherwise also use shared memory between processes that share
+      <!-- UDP only. Fast DDS may otherwise use shared memory between processes that share
            /dev/shm, bypassing the network: containers or network namespaces on one machine
-           that stand for separate hosts would then not see a cut link. Between real machines it
-           costs nothing; on one machine it costs the shared-memory speed-up. -->
+           that stand for separate hosts could then not be cut apart. Between real machines it
+           costs nothing; on one machine it costs the shared-memory speed-up.
+           Non-blocking send: without it a publish to a host that has become unreachable blocked
+           the publishing thread for seconds (the drivers publish from the thread that reads the
+           serial port, which then lost device frames); with it such datagrams are dropped and
+           the reliable protocol resends them. -->
       <transport_descriptor>
         <transport_id>fingertip_udp4</transport_id>
         <type>UDPv4</type>
@@ -57,8 +61,8 @@
       <times>
         <!-- A reliable writer asks its readers what they miss this often (Fast DDS: 3 s). After
              an outage the repair starts within 0.1 s of the link's return, so the history a
-             writer needs is outage + 0.1 s (+ the reader's catch-up), not outage + 3 s, and a
-             lost warning or event is resent within 0.1 s + the round trip. -->
+             writer needs is the outage + 0.1 s, not + 3 s, and a lost warning or event is
+             resent within 0.1 s + the round trip. -->
         <heartbeat_period>
           <sec>0</sec>
           <nanosec>100000000</nanosec>
@@ -72,7 +76,8 @@
              application takes them (Fast DDS: 5000). A full reader stops acknowledging, and its
              writer, keep-last, then drops the oldest: a recorder that falls behind after an
              outage, or on a loaded machine, would lose samples that had crossed the link. Memory
-             is taken only while a reader lags: about 0.7 KB per WrenchStamped. -->
+             is taken only while a reader lags (a driver's history holds about 0.7 KB per
+             WrenchStamped; a reader's queue was not measured). -->
         <resourceLimitsQos>
           <max_samples>100000</max_samples>
         </resourceLimitsQos>
