@@ -326,10 +326,12 @@ class Lab:
         return time.monotonic_ns()
 
     def restore(self) -> int:
-        """Plug it back; the monotonic time [ns] at which both hosts' ends are operational again."""
+        """Plug it back; the monotonic time [ns] at which the command returned (the link is up by
+        then; this returns only once both hosts' ends report it)."""
         self._run("-n", self.ns("w"), "link", "set", self.port("a"), "up")
+        back = time.monotonic_ns()
         self._wait_link_up()
-        return time.monotonic_ns()
+        return back
 
     def impair(self, loss: float = 0.0, delay_s: float = 0.0, jitter_s: float = 0.0, reorder: bool = True,
                seed: int = 1) -> dict[str, Any]:

@@ -38,25 +38,29 @@ def test_a_cut_stops_the_traffic_that_shared_memory_would_carry_around_it(
     }
     for kind, process in listeners.items():
         wait_peer(out[kind], "count", 200, process)
-    wall_cut, cut = time.time_ns(), lab.cut()
+    started = time.time_ns()
+    cut = lab.cut()
+    wall_cut = time.time_ns()  # the link is down by now (starting `ip` can take long here)
     time.sleep(2.0)
+    restoring = time.monotonic_ns()  # the link is still down until the command below runs
     up = lab.restore()
     for kind, process in listeners.items():
         wait_peer(out[kind], "count", peer_status(out[kind])["count"] + 200, process)
     for process in listeners.values():
         assert process.stop() == 0, process.text()
-    # Sent (stamped by the talker) 0.1 s or more after the cut began, received before the link was
+    # Sent (stamped by the talker) 20 ms or more after the link was down, received before it was
     # back: that crossed a cut link. (By arrival time alone, a listener the loaded machine held
     # for a while would still be taking what arrived before the cut.)
     during = {}
     for kind, path in out.items():
         log = peer_result(path)
         during[kind] = sum(1 for s, t in zip(log["stamps_ns"], log["arrivals_ns"], strict=True)
-                           if s > wall_cut + 100 * MS and t < up)
+                           if s > wall_cut + 20 * MS and t < restoring)
     udp = peer_result(out["udp"])
     first_after = (min(t for s, t in zip(udp["stamps_ns"], udp["arrivals_ns"], strict=True)
-                       if s > wall_cut + 100 * MS) - up) / MS
-    figures(cut_s=round((up - cut) / 1e9, 3), udp_only_received_during_cut=during["udp"],
+                       if s > wall_cut + 20 * MS) - up) / MS
+    figures(cut_s=round((up - cut) / 1e9, 3), cut_command_ms=round((wall_cut - started) / MS, 1),
+            udp_only_received_during_cut=during["udp"],
             shared_memory_received_during_cut=during["shm"],
             udp_first_sample_after_link_back_ms=round(first_after, 1))
     assert during["udp"] == 0
