@@ -68,7 +68,11 @@ _SPECS = [
                   choices=("none", "zstd", "lz4")),
     ParameterSpec("max_duration", 0.0, "stop by itself after this long [s], >= 0; 0: until a signal",
                   low=0.0, high=math.inf),
-    ParameterSpec("depth", 1000, "subscription history depth [messages], >= 1", low=1, high=math.inf),
+    # Keep all by default: after an outage a reliable publisher resends its whole backlog at once;
+    # a keep-last queue would drop (and acknowledge) what the recorder has not taken yet. Fast DDS
+    # bounds a keep-all queue (max_samples, 5000 by default, 100 000 in the two-hosts profile).
+    ParameterSpec("depth", 0, "subscription history depth [messages], >= 0; 0: keep all", low=0,
+                  high=math.inf),
     ParameterSpec("max_bag_size", 0, "start a new storage file at this size [B], >= 0; 0: never",
                   low=0, high=math.inf),
     ParameterSpec("max_bag_duration", 0.0, "start a new storage file after this much time [s], >= 0; "
