@@ -13,13 +13,16 @@ other host. ``Lab.start`` checks that before anything runs. The switch is either
   (``tc qdisc add ... netem`` answers "Specified qdisc kind is unknown").
 
 A cut takes the switch's port to a down: both hosts lose carrier while their interfaces, addresses
-and routes stay, as when a cable is pulled. (Taking a host's own interface down instead also
-removes its routes, the multicast route Fast DDS announces on among them.)
+and routes stay, as when a cable is pulled. (Taking host a's own interface down and up instead,
+in a trial here with a 5 s lease, left host b without host a's discovery announcements after a
+2 s cut: the lease ran out 3 s after the link was back. The cause was not pinned down; a pulled
+cable does not do it.)
 
-Fast DDS shares memory between processes through /dev/shm, which the namespaces share: its
-shared-memory transport (and data sharing) would carry traffic around the link. Every lab process
-therefore loads the shipped profile ``config/fastdds_two_hosts.xml`` (UDPv4 only, no data sharing);
-``test_link_cut_stops_the_traffic`` shows that a cut then stops everything.
+Fast DDS can share memory between processes through /dev/shm, which the namespaces share, and so
+carry traffic around the link. Every lab process therefore loads the shipped profile
+``config/fastdds_two_hosts.xml`` (UDPv4 only, no data sharing);
+``test_a_cut_stops_the_traffic_between_the_hosts`` shows that a cut then
+stops everything.
 
 Needs root (CAP_NET_ADMIN and CAP_SYS_ADMIN for ``ip netns``) and iproute2's ``ip``; ``unavailable()``
 says why a machine cannot, and the tests skip with that reason.

@@ -24,7 +24,7 @@ LOAD = topics.absolute(topics.LOAD_CELL)
 MS = 1_000_000
 
 
-def test_a_cut_stops_the_traffic_that_shared_memory_would_carry_around_it(
+def test_a_cut_stops_the_traffic_between_the_hosts(
     make_lab: Callable[..., Lab], figures: Callable[..., None]
 ) -> None:
     lab = make_lab()
