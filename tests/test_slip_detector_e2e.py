@@ -14,7 +14,8 @@ from pathlib import Path
 import pytest
 import rclpy
 from _polling import wait_for
-from fingertip_model.ros.qos import EVENTS
+from diagnostic_msgs.msg import DiagnosticStatus
+from fingertip_model.ros.qos import EVENTS, LATCHED
 from rclpy.executors import SingleThreadedExecutor
 
 from fingertip_model import topics
@@ -41,7 +42,9 @@ class Listener:
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("warning_listener", context=self.context)
         self.warnings: list[SlipWarning] = []
+        self.states: list[DiagnosticStatus] = []
         self.node.create_subscription(SlipWarning, topics.SLIP_WARNING, self.warnings.append, EVENTS)
+        self.node.create_subscription(DiagnosticStatus, topics.SLIP_STATE, self.states.append, LATCHED)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
@@ -112,13 +115,22 @@ def test_replayed_bag_gives_the_offline_warnings(listener: Listener, tmp_path: P
         )
         assert replay.returncode == 0, replay.stderr
         wait_for(lambda: len(listener.warnings) >= len(expected), "the node's warnings", 20.0)
-        time.sleep(0.5)  # nothing more may come
+        time.sleep(1.5)  # nothing more may come, and the periodic state reports every sample taken
     finally:
         detector.terminate()
         out, _ = detector.communicate(timeout=20)
     got = [(w.kind, w.source, round(_stamp(w), 6)) for w in listener.warnings]
     want = [(w["kind"], w["source"], round(w["stamp"], 6)) for w in expected]
-    assert got == want, out
+    state = {kv.key: float(kv.value) for kv in listener.states[-1].values if kv.key.endswith("_samples")}
+    # paper: 3000 micro, 3000 load-cell and 300 stage messages (bags/README.md). The subscriptions
+    # are best effort (sensor-data QoS): on a machine too loaded to keep up, DDS may drop a sample,
+    # and a warning then comes from the next one. Where the node saw every sample it must give
+    # exactly the offline warnings; where it did not, the same warnings within a few samples.
+    if state == {"micro_samples": 3000.0, "load_samples": 3000.0, "stage_samples": 300.0}:
+        assert got == want, out
+    else:
+        assert [g[:2] for g in got] == [w[:2] for w in want], (state, out)
+        assert all(abs(g[2] - w[2]) < 0.01 for g, w in zip(got, want, strict=True)), (state, out)
     gross = next(w for w in listener.warnings if w.kind == SlipWarning.KIND_GROSS_SLIP)
     # The bag's true gross slip is at bag time 2.000 s (bags/README.md).
     assert 1_700_000_002.0 <= _stamp(gross) < 1_700_000_002.05

@@ -152,6 +152,7 @@ class SlipDetector:
         self._mu_k_sliding = math.nan
         self._model_centre_zone = True
         self.gross_slips = 0
+        self._stage_count = 0
 
     # -- bookkeeping ----------------------------------------------------------------------
     def _count(self, what: str) -> None:
@@ -249,6 +250,7 @@ class SlipDetector:
             self._count("stage_impossible_depth")
             return []
         self._stage_last = stamp
+        self._stage_count += 1
         out: list[DetectorWarning] = []
         if (
             depth == 0.0
@@ -608,6 +610,9 @@ class SlipDetector:
             "mu_s": model.mu_s if model is not None else math.nan,
             "mu_k": model.mu_k if model is not None else math.nan,
             "gross_slips": float(self.gross_slips),
+            "micro_samples": float(self._micro.samples),
+            "load_samples": float(self._load.samples),
+            "stage_samples": float(self._stage_count),
         }
         for name, ch in (("micro", self._micro), ("load", self._load)):
             out[f"{name}_silent"] = float(
