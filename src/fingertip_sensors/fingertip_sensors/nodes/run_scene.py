@@ -566,9 +566,13 @@ class Session:
                 "phases_s": {k: round(v, 3) for k, v in self.phases.items()},
             }
         n = len(manifest["warnings"])
+        signalled = self.stop.is_set()
+        manifest["stopped_by_signal"] = signalled
         self.print(
-            f"   ended after {manifest['wall_s']:.1f} s: {n} warning{'s' * (n != 1)}"
-            + (f"; {result.line(capture.t0)}" if replay is not None else "")
+            f"   ended after {manifest['wall_s']:.1f} s"
+            + (" (stopped by a signal)" if signalled else "")
+            + f": {n} warning{'s' * (n != 1)}"
+            + (f"; {result.line(capture.t0)}" if replay is not None and not signalled else "")
         )
         for problem in self.problems if ok else []:
             self.print(f"   problem: {problem}")
