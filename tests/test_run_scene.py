@@ -125,9 +125,12 @@ def test_every_shipped_run_file_that_can_run_here(watcher: GraphWatcher, tmp_pat
         assert all(c["ready_s"] is not None for c in manifest["started"]), name
         start, end = manifest["wall_clock"]
         seen = watcher.during(start, end) - {"run_scene", "graph_watcher"}
-        # What the graph held while the session ran: its nodes and nothing else of the suite.
+        # What the graph held while the session ran: its nodes and nothing else of the suite (the
+        # runner waits for a session's nodes to leave the graph before the next starts; this
+        # test's own view of the graph may lag that by its 0.1 s poll and DDS's removal).
         assert started <= seen, (name, started - seen)
-        assert not (seen & (ALL_NODES - started)), (name, seen & (ALL_NODES - started))
+        late = watcher.during(start + 0.5, end)
+        assert not (late & (ALL_NODES - started)), (name, late & (ALL_NODES - started))
         not_started = {s["executable"] for s in manifest["not_started"]}
         if manifest["source"] == "bag":
             assert {"micro_sensor_driver", "pd3_driver", "sensor_emulator"} <= not_started

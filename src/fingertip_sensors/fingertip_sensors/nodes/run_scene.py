@@ -403,6 +403,15 @@ class Session:
             before = now
         return time.monotonic() - start
 
+    def _wait_gone(self, timeout: float = 3.0) -> None:
+        """Until the session's nodes have left the graph (the next session's must not meet them)."""
+        names = {c.launch.name for c in self.children}
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if not names & {n for n, _ in self.runner.get_node_names_and_namespaces()}:
+                return
+            time.sleep(0.05)
+
     def _restart_script(self, model: Child) -> None:
         """The model alone plays its scene's drag from the node's start; once every consumer of its
         outputs is subscribed, ``~/reset`` plays it again from the start, all of it heard."""
@@ -524,6 +533,7 @@ class Session:
                 c.cpu_s = _cpu_seconds([c])
             order = sorted(self.children, key=lambda c: c.launch.role != "source")
             _stop(order)
+            self._wait_gone()
             self.phases["stopped"] = time.monotonic() - started
         stop_notes: list[str] = []
         for c in self.children:
