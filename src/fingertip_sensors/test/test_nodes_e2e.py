@@ -379,9 +379,9 @@ def _refusals(stderr: str, node: str) -> list[str]:
                 "parameter baud_rate='abc' refused: allowed is an integer",
                 "parameter sample_rate=-1.0 refused: allowed is 1..100000",
                 "parameter sample_rat=1.0 refused: pd3_driver has no parameter 'sample_rat'; it accepts "
-                "baud_rate, calibration_file, codec, diagnostics_period, frame_id, port, read_timeout, "
-                "reconnect_backoff_initial, reconnect_backoff_max, sample_rate, silence_timeout, "
-                "tare_on_start, tare_samples, time_source, transport, udp_host, udp_port",
+                "baud_rate, calibration_file, codec, diagnostics_period, frame_id, history_depth, port, "
+                "read_timeout, reconnect_backoff_initial, reconnect_backoff_max, sample_rate, "
+                "silence_timeout, tare_on_start, tare_samples, time_source, transport, udp_host, udp_port",
             ],
         ),
         (
