@@ -122,13 +122,14 @@ def test_every_shipped_run_file_that_can_run_here(watcher: GraphWatcher, tmp_pat
         started = {c["name"] for c in manifest["started"]}
         assert started == expected[name], name
         assert manifest["ok"], (name, manifest["problems"])
+        # Each started node answered the runner by its name on its parameter service (ready_s).
+        # This test's own discovery usually sees it in the session too, but can miss a short-lived
+        # one (seen once: a 6 s bag_replay never reached this test's graph cache), so per session
+        # it checks what must not be there: nothing else of the suite. The runner waits for a
+        # session's nodes to leave the graph before the next starts; this test's view may lag
+        # that by its 0.1 s poll and DDS's removal.
         assert all(c["ready_s"] is not None for c in manifest["started"]), name
         start, end = manifest["wall_clock"]
-        seen = watcher.during(start, end) - {"run_scene", "graph_watcher"}
-        # What the graph held while the session ran: its nodes and nothing else of the suite (the
-        # runner waits for a session's nodes to leave the graph before the next starts; this
-        # test's own view of the graph may lag that by its 0.1 s poll and DDS's removal).
-        assert started <= seen, (name, started - seen)
         late = watcher.during(start + 0.5, end)
         assert not (late & (ALL_NODES - started)), (name, late & (ALL_NODES - started))
         not_started = {s["executable"] for s in manifest["not_started"]}
@@ -139,6 +140,10 @@ def test_every_shipped_run_file_that_can_run_here(watcher: GraphWatcher, tmp_pat
         # The runner heard every warning the detector raised (how many depends on the detector
         # and on the machine's load; that the runner missed none does not).
         assert len(manifest["warnings"]) == _warnings_logged(manifest), name
+    # Over the whole run, this test saw every kind of node the sessions started.
+    assert not {n for m in sessions.values() for n in (c["name"] for c in m["started"])} - watcher.during(
+        0, time.time()
+    )
     printed = done.stdout.count("  warning t=")
     assert printed == sum(len(m["warnings"]) for m in sessions.values()) > 0
     assert "not started: micro_sensor_driver, pd3_driver" in done.stdout
