@@ -1,4 +1,4 @@
-"""Check and summarise what scripts/demo produced; exit 1 if any stage disagrees with its source."""
+"""Check and summarise what scripts/plumbing produced; exit 1 if any stage disagrees with its source."""
 
 from __future__ import annotations
 
@@ -73,8 +73,8 @@ def main() -> int:
     out = Path(sys.argv[1])
     problems = _model(out) + _replay(out) + _driver(out)
     for p in problems:
-        print(f"demo: FAILED: {p}", file=sys.stderr)
-    print("demo: OK" if not problems else "demo: FAILED")
+        print(f"plumbing: FAILED: {p}", file=sys.stderr)
+    print("plumbing: OK" if not problems else "plumbing: FAILED")
     return 1 if problems else 0
 
 
