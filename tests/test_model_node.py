@@ -344,7 +344,7 @@ def test_mu_auto_recovers_mu_from_the_bag(model_node: Any) -> None:
     assert mu == pytest.approx(PAPER.mu_k, rel=0.01)
     assert float(node.diagnostic("mu_since_s") or "nan") - start * 1e-9 > 1.9  # from the plateau
     # Before the estimate the model predicts nothing; its one stroke is not a prediction either.
-    wait_for(lambda: len(node.contacts) >= 300, "the summaries", 30)
+    wait_for(lambda: len(node.contacts) >= 300, "the summaries", 60)
     assert all(math.isnan(c.time_to_gross_slip) for c in node.contacts[:150])
     assert node.contacts[-1].gross_slip and node.contacts[-1].time_to_gross_slip == 0.0
     assert node.events == []

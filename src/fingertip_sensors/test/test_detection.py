@@ -201,3 +201,44 @@ def test_warnings_do_not_depend_on_how_the_topics_interleave() -> None:
     assert shuffled != samples
     warnings, _ = detect_samples(shuffled, tip)
     assert [(w.kind, w.source, w.stamp) for w in warnings] == [(w.kind, w.source, w.stamp) for w in reference]
+
+
+def test_the_calibration_replay_matches_the_chain_stepped_live() -> None:
+    # The calibration replays the stage history in one compiled call and works out the stroke
+    # from the recorded stick states; it must say what the chain stepped sample by sample says.
+    from fingertip_sensors.detection.model_cue import ModelCue, _Run  # noqa: PLC0415
+
+    cue = ModelCue(paper_fingertip())
+    t = np.arange(0.0, 6.0, 0.01)
+    s = np.where(t < 0.3, 0.0, 0.002 * (t - 0.3))
+    s = np.where(t < 2.2, s, s[t < 2.2][-1] - 0.002 * (t - 2.2))  # a reversal: a second stroke
+    cue.set_depth(0.002, float(t[0]), float(s[0]))
+    for tk, sk, prev in zip(t[1:], s[1:], s[:-1], strict=True):
+        if sk != prev and (tk < 0.31 or abs(tk - 2.21) < 1e-9):
+            cue.new_stroke(float(tk))
+        cue.stage(float(tk), float(sk))
+    states = []
+    for mu in (0.08, 0.12, 0.3):
+        drive = cue._drive(cue.dt)
+        fast = cue._replay(mu, mu, cue.dt, drive)
+        chain = cue._chain_for(mu, mu)
+        live = _Run(chain, cue.dt, cue._zone(chain), float(t[0]), float(s[0]))
+        starts = list(cue._strokes)
+        for (ta, sa), (tb, sb) in zip(cue._history[:-1], cue._history[1:], strict=True):
+            while starts and starts[0] <= tb:
+                live.step_to(starts[0], (ta, sa, tb, sb))
+                live.stroke = type(live.stroke)()
+                starts.pop(0)
+            live.step_to(tb, (ta, sa, tb, sb))
+        assert fast.stepper.time == pytest.approx(live.stepper.time, abs=1e-12)
+        # The base is interpolated by different formulas: equal to rounding.
+        assert np.allclose(fast.stepper.position, live.stepper.position, rtol=0, atol=1e-13)
+        fast_times = [fast.stroke.first_loaded_slip, fast.stroke.centre_zone_slip, fast.stroke.gross_slip]
+        live_times = [live.stroke.first_loaded_slip, live.stroke.centre_zone_slip, live.stroke.gross_slip]
+        assert fast_times == pytest.approx(live_times, abs=1e-9, nan_ok=True), mu
+        assert fast.stroke.waiting_for_stick == live.stroke.waiting_for_stick
+        assert np.array_equal(fast.slipped, live.slipped)
+        states.append(fast.stroke)
+    # The second stroke went its own way at each mu (a test of something, not of nan = nan).
+    assert math.isfinite(states[0].gross_slip) and math.isfinite(states[1].centre_zone_slip)
+    assert len({st.first_loaded_slip for st in states}) == 3

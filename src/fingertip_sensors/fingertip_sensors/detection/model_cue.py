@@ -113,6 +113,14 @@ class ModelCue:
         self._chain: Chain | None = None
         self.calibration_error = ""
         self._gross_travel = 0.0
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        # The stepper's compiled kernel is loaded on its first call (about 2 s here, even from
+        # numba's disk cache): paid now, at start-up, and not by the first calibration, which a
+        # live node runs in its input callback right after the first gross slip.
+        chain = self._chain_for_depth(0.25 * self.fingertip.radius, 0.1, 0.1)
+        OnlineStepper(chain, self.dt).advance(np.zeros(2), np.zeros(2))
 
     @property
     def calibrated(self) -> bool:
@@ -123,7 +131,10 @@ class ModelCue:
         return self._run.stroke if self._run is not None else StrokeState()
 
     def _chain_for(self, mu_s: float, mu_k: float) -> Chain:
-        return Chain.from_scene(self.fingertip.scene(self.depth, mu_s, mu_k))
+        return self._chain_for_depth(self.depth, mu_s, mu_k)
+
+    def _chain_for_depth(self, depth: float, mu_s: float, mu_k: float) -> Chain:
+        return Chain.from_scene(self.fingertip.scene(depth, mu_s, mu_k))
 
     def _zone(self, chain: Chain) -> npt.NDArray[np.bool_]:
         a = contact_half_width(self.fingertip.radius, self.depth)
@@ -151,19 +162,61 @@ class ModelCue:
         if self._run is not None:
             self._run.stroke = StrokeState()
 
-    def _replay(self, mu_s: float, mu_k: float, dt: float) -> _Run:
+    def _drive(self, dt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The times, base positions and base velocities of every step of a replay of the stage
+        history on a grid of ``dt``: the history taken as linear between its samples, each step
+        on the segment that ends at or after it (as ``_Run.step_to`` steps it live)."""
+        h = np.asarray(self._history, dtype=np.float64)
+        t0 = h[0, 0]
+        steps = math.floor(float(h[-1, 0] - t0) / dt + 1e-9)
+        times = t0 + dt * np.arange(1, steps + 1)
+        positions = np.interp(times, h[:, 0], h[:, 1])
+        seg = np.clip(np.searchsorted(h[:, 0], times - 1e-12, side="left"), 1, len(h) - 1)
+        velocities = (h[seg, 1] - h[seg - 1, 1]) / (h[seg, 0] - h[seg - 1, 0])
+        return times, positions, velocities
+
+    def _replay(
+        self, mu_s: float, mu_k: float, dt: float, drive: tuple[FloatArray, FloatArray, FloatArray]
+    ) -> _Run:
+        """The chain run over the whole stage history in one compiled call, its last stroke's
+        state worked out from the recorded stick states (the rule of ``_Run._book``)."""
         chain = self._chain_for(mu_s, mu_k)
         t0, s0 = self._history[0]
         run = _Run(chain, dt, self._zone(chain), t0, s0)
-        starts = list(self._strokes)
-        prev = self._history[0]
-        for t, s in self._history[1:]:
-            while starts and starts[0] <= t:
-                run.step_to(starts[0], (prev[0], prev[1], t, s))
-                run.stroke = StrokeState()
-                starts.pop(0)
-            run.step_to(t, (prev[0], prev[1], t, s))
-            prev = (t, s)
+        times, positions, velocities = drive
+        if times.size == 0:
+            return run
+        stuck = run.stepper.advance(positions, velocities).stuck[1:]
+        start = self._strokes[-1] if self._strokes else -math.inf
+        rows = times > start + 1e-12
+        times, stuck = times[rows], stuck[rows]
+        held = np.flatnonzero(np.all(stuck[:, run.loaded], axis=1))
+        if held.size == 0:
+            return run  # still waiting for the contact to stick in this stroke
+        after = int(held[0]) + 1
+        times, stuck = times[after:], stuck[after:]
+        stroke = StrokeState(waiting_for_stick=False)
+        run.stroke = stroke
+        if times.size == 0:
+            return run
+        cum = np.logical_or.accumulate(~stuck & run.loaded, axis=0)
+
+        def first(mask: npt.NDArray[np.bool_]) -> int:
+            hit = np.flatnonzero(mask)
+            return int(hit[0]) if hit.size else -1
+
+        i = first(cum.any(axis=1))
+        if i >= 0:
+            stroke.first_loaded_slip = float(times[i])
+        i = first((cum & run.zone).any(axis=1))
+        if i >= 0:
+            stroke.centre_zone_slip = float(times[i])
+        i = first(np.all(cum[:, run.loaded], axis=1))
+        if i >= 0:
+            stroke.gross_slip = float(times[i])
+            run.slipped[:] = cum[i]  # the live bookkeeping stops once the stroke has slipped
+        else:
+            run.slipped[:] = cum[-1]
         return run
 
     def calibrate(self, gross_slip_time: float, mu_k: float | None = None) -> bool:
@@ -178,25 +231,27 @@ class ModelCue:
         def kinetic(mu: float) -> float:
             return mu if mu_k is None else min(mu_k, mu)
 
-        def gross(mu: float, dt: float) -> float:
-            stroke = self._replay(mu, kinetic(mu), dt).stroke
+        drive = self._drive(coarse)
+
+        def gross(mu: float) -> float:
+            stroke = self._replay(mu, kinetic(mu), coarse, drive).stroke
             if stroke.waiting_for_stick:  # so little friction that it never held in this stroke
                 return -math.inf
             return stroke.gross_slip if math.isfinite(stroke.gross_slip) else math.inf
 
         lo, hi = math.log(max(0.005, mu_k or 0.0)), math.log(5.0)
-        if gross(math.exp(lo), coarse) > gross_slip_time or gross(math.exp(hi), coarse) < gross_slip_time:
+        if gross(math.exp(lo)) > gross_slip_time or gross(math.exp(hi)) < gross_slip_time:
             self.calibration_error = "no mu in the range reproduces the observed gross slip"
             return False
         for _ in range(22):
             mid = 0.5 * (lo + hi)
-            if gross(math.exp(mid), coarse) < gross_slip_time:
+            if gross(math.exp(mid)) < gross_slip_time:
                 lo = mid
             else:
                 hi = mid
         mu = math.exp(0.5 * (lo + hi))
         self.mu_s, self.mu_k = mu, kinetic(mu)
-        self._run = self._replay(self.mu_s, self.mu_k, self.dt)
+        self._run = self._replay(self.mu_s, self.mu_k, self.dt, self._drive(self.dt))
         start = self._strokes[-1]
         times = [h[0] for h in self._history]
         positions = [h[1] for h in self._history]

@@ -64,11 +64,12 @@ class PlateauTest:
         self._count = 0
         self._var = math.nan
         self._z: deque[float] = deque(maxlen=_LAGS[-1])
-        self._a = dict.fromkeys(_LAGS, 0.0)
-        self._b = dict.fromkeys(_LAGS, 0.0)
-        self._norm = {lag: math.sqrt(sum((lag - j) ** 2 for j in range(lag))) for lag in _LAGS}
+        # Per filter, in the order of _LAGS (lists, not dicts: this loop runs per sample).
+        self._a = [0.0] * len(_LAGS)
+        self._b = [0.0] * len(_LAGS)
+        self._norm = [math.sqrt(sum((lag - j) ** 2 for j in range(lag))) for lag in _LAGS]
         # Each filter's observed spread under no change (1 for white noise); see update().
-        self._spread = dict.fromkeys(_LAGS, 1.0)
+        self._spread = [1.0] * len(_LAGS)
         self._armed = False
         self.stiffness = math.nan
         self.stiffness_z = 0.0
@@ -127,8 +128,8 @@ class PlateauTest:
         self.stiffness_z = k / se if se > 0 else 0.0
         if not k > self.min_stiffness_z * se:
             self._z.clear()
-            for lag in _LAGS:
-                self._a[lag] = self._b[lag] = 0.0
+            self._a = [0.0] * len(_LAGS)
+            self._b = [0.0] * len(_LAGS)
             return None
         # The line's own uncertainty at s (its intercept and slope errors) adds to the noise.
         w = self._w
@@ -137,19 +138,22 @@ class PlateauTest:
         shortfall = a + k * s - load
         z = shortfall / sigma
         zs = self._z
+        n = len(zs)
+        acc_a, acc_b, norm, spread = self._a, self._b, self._norm, self._spread
+        quiet = 0.6 * self.threshold
         best = 0.0
         best_lag = 0
-        for lag in _LAGS:
+        for i, lag in enumerate(_LAGS):
             # B_L = sum_{j<L} (L - j) z_{t-j}, A_L = sum_{j<L} z_{t-j}, both over the last L samples.
-            old = zs[-lag] if len(zs) >= lag else 0.0
-            self._b[lag] = self._b[lag] - self._a[lag] + lag * z
-            self._a[lag] = self._a[lag] + z - old
-            raw = self._b[lag] / self._norm[lag]
-            stat = raw / math.sqrt(self._spread[lag])
-            if len(zs) >= lag and stat < 0.6 * self.threshold:
+            old = zs[-lag] if n >= lag else 0.0
+            acc_b[i] = acc_b[i] - acc_a[i] + lag * z
+            acc_a[i] = acc_a[i] + z - old
+            raw = acc_b[i] / norm[i]
+            stat = raw / math.sqrt(spread[i])
+            if n >= lag and stat < quiet:
                 # Drift or coloured noise widens a filter's spread beyond the white-noise 1; the
                 # statistic is judged against the spread it shows while nothing happens.
-                self._spread[lag] = max(1.0, self._spread[lag] + (raw * raw - self._spread[lag]) / 1000.0)
+                spread[i] = max(1.0, spread[i] + (raw * raw - spread[i]) / 1000.0)
             if stat > best:
                 best, best_lag = stat, lag
         zs.append(z)
