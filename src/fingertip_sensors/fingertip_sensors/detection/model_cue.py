@@ -201,7 +201,7 @@ class ModelCue:
             return run
         cum = np.logical_or.accumulate(~stuck & run.loaded, axis=0)
 
-        def first(mask: npt.NDArray[np.bool_]) -> int:
+        def first(mask: npt.ArrayLike) -> int:
             hit = np.flatnonzero(mask)
             return int(hit[0]) if hit.size else -1
 
