@@ -49,7 +49,9 @@ def test_a_websocket_client_receives_decoded_messages_while_a_bag_plays(tmp_path
             {
                 "session": "live",
                 "fingertip": "paper",
-                "source": {"kind": "bag", "bag": str(ROOT / "bags/speed_4mms"), "rate": 1.0},
+                # The longest bundled bag (8 s): a client that connects late on a loaded machine still
+                # subscribes while it plays.
+                "source": {"kind": "bag", "bag": str(ROOT / "bags/paper"), "rate": 1.0},
                 "outputs": {"detector": True, "live_view": {"host": "127.0.0.1", "port": port}},
             }
         )
@@ -78,8 +80,13 @@ def test_a_websocket_client_receives_decoded_messages_while_a_bag_plays(tmp_path
         store.register(get_types_from_msg(str(channel["schema"]), "geometry_msgs/msg/WrenchStamped"))
         decoded = []
         deadline = time.monotonic() + 60.0
+        closed = ""
         while len(decoded) < 200 and time.monotonic() < deadline:
-            opcode, payload = client.receive()
+            try:
+                opcode, payload = client.receive()
+            except ConnectionError as err:  # the session ended: judged below, with its output
+                closed = str(err)
+                break
             if opcode != 0x2 or payload[0] != 0x01:
                 continue
             subscription, _log_time = struct.unpack_from("<IQ", payload, 1)
@@ -91,10 +98,10 @@ def test_a_websocket_client_receives_decoded_messages_while_a_bag_plays(tmp_path
         if runner.poll() is None:
             runner.terminate()
             runner.wait(30)
-    assert len(decoded) >= 200, out
+    assert len(decoded) >= 200, f"{len(decoded)} messages decoded ({closed or 'open'}); runner:\n{out}"
     for msg in decoded:
         # The bag's own values: its clock (t = 0 at 1700000000 s), friction negative, y unmeasured.
-        assert 1_700_000_000 <= msg.header.stamp.sec <= 1_700_000_002
+        assert 1_700_000_000 <= msg.header.stamp.sec <= 1_700_000_008
         assert msg.wrench.force.x <= 0.01 and math.isnan(msg.wrench.force.y) and msg.wrench.force.z > 0.5
     stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in decoded]
     assert stamps == sorted(stamps)

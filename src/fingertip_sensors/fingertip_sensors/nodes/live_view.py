@@ -10,13 +10,13 @@ the forces, the model and the warnings. Connect the Foxglove app to ``ws://127.0
 
 from __future__ import annotations
 
-import importlib
 import sys
 import time
 from typing import Any
 
 import foxglove
 from fingertip_model.ros.entry import StartupError, run_node
+from fingertip_model.ros.messages import message_class
 from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -43,14 +43,6 @@ _SPECS = [
         high=60.0,
     ),
 ]
-
-
-def _message_class(msgtype: str) -> Any:
-    package, _, name = msgtype.partition("/msg/")
-    try:
-        return getattr(importlib.import_module(f"{package}.msg"), name)
-    except (ImportError, AttributeError) as err:
-        raise LookupError(f"message type {msgtype!r} has no installed Python interface ({err})") from err
 
 
 def _qos(infos: list[Any]) -> QoSProfile:
@@ -94,7 +86,7 @@ class LiveViewNode(Node):
             msgtype = infos[0].topic_type
             try:
                 definition, _ = message_definition(self._store, msgtype)
-                cls = _message_class(msgtype)
+                cls = message_class(msgtype)
             except (BagError, LookupError) as err:
                 self.get_logger().error(f"cannot forward {topic} of type {msgtype}: {err}")
                 self._pending.remove(topic)
