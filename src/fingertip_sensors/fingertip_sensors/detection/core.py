@@ -64,6 +64,10 @@ class DetectorWarning:
         }
 
 
+# A channel's plateau must be confirmed by the other channel within this of its last firing [s].
+_AGREE_WINDOW = 0.05
+
+
 @dataclass(frozen=True)
 class DetectorConfig:
     """Tuning of the detector; every value has a unit in its comment."""
@@ -104,6 +108,10 @@ class _Channel:
     saturated: bool = False
     extreme: float = 0.0
     at_extreme: int = 0
+    previous: float = math.nan
+    run: int = 0  # identical readings in a row, the newest included
+    pairs: int = 0  # consecutive pairs seen, and how many of them repeated a reading
+    repeats: int = 0
     stamps: deque[float] = field(default_factory=lambda: deque(maxlen=300))
     recent: deque[float] = field(default_factory=lambda: deque(maxlen=20))
     samples: int = 0
@@ -259,10 +267,13 @@ class SlipDetector:
         ):
             self._new_contact(depth, stamp, position)
         self._stage.append((stamp, position))
-        # Force samples up to this stamp belong to the motion as it was until now.
-        out += self._flush(stamp)
+        # The model hears the stage first, so that a gross slip found in the force samples
+        # flushed below is calibrated on a history that covers it, whichever order the topics
+        # arrived in.
         if self._model is not None and depth > 0:
             self._model.stage(stamp, position)
+        # Force samples up to this stamp belong to the motion as it was until now.
+        out += self._flush(stamp)
         v = self.velocity()
         moving = abs(v) > self.config.min_speed
         direction = (1 if v > 0 else -1) if moving else 0
@@ -388,16 +399,39 @@ class SlipDetector:
         return out
 
     def _saturated(self, ch: _Channel, value: float) -> bool:
-        """An axis pinned at its range: the same extreme reading several times running."""
+        """An axis that cannot tell: pinned at its range (the same extreme reading several times
+        running) or stuck (one reading repeated far longer than this channel's own rate of
+        repeats makes likely)."""
         a = abs(value)
         if a > ch.extreme:
             ch.extreme, ch.at_extreme = a, 1
-            return False
-        if a == ch.extreme and a > 0:
+        elif a == ch.extreme and a > 0:
             ch.at_extreme += 1
         else:
             ch.at_extreme = 0
-        return ch.at_extreme >= 8
+        ch.pairs += 1
+        if value == ch.previous:
+            ch.run += 1
+            ch.repeats += 1
+        else:
+            ch.run = 1
+        ch.previous = value
+        # The share of repeats outside the run now under test: quantised, dithered readings
+        # repeat often, unquantised ones never; at least 200 pairs before it is trusted.
+        others = ch.pairs - ch.run
+        share = (ch.repeats - ch.run + 1) / others if others >= 200 else math.nan
+        def runs_as_rare_as(p: float) -> int:
+            return math.ceil(math.log(p) / math.log(min(max(share, 1e-3), 0.99)))
+
+        limit = 30 if math.isnan(share) else min(max(runs_as_rare_as(1e-9), 6), 200)
+        if ch.run >= limit:
+            if not ch.saturated:
+                self._count(f"{ch.name}_stuck")
+            return True
+        # Pinned at the range: as unlikely a run at the extreme, by the same measure, as one in a
+        # million (a hold at the peak force or a plateau repeat their top reading by chance).
+        pinned = 8 if math.isnan(share) else max(8, runs_as_rare_as(1e-6))
+        return ch.at_extreme >= pinned
 
     def _tangential(self, ch: _Channel, stamp: float, fx: float) -> list[DetectorWarning]:
         ch.samples += 1
@@ -411,7 +445,7 @@ class SlipDetector:
             return []
         if math.isnan(ch.ref):
             ch.ref = fx
-        if ch.saturated or ch.fired is not None:
+        if ch.saturated:
             return []
         s = self._travel(stamp)
         if math.isnan(s):
@@ -431,28 +465,38 @@ class SlipDetector:
             self._count(f"{ch.name}_sign_flipped")
             return []
         if result is None:
+            if ch.fired is not None and stamp - ch.fired_stamp > _AGREE_WINDOW and not self._gross:
+                # A plateau the other channel did not confirm while it lasted is let go: agreement
+                # has to be contemporaneous, not a chance excursion of the other channel later on.
+                ch.fired = None
+                self._count(f"{ch.name}_plateau_unconfirmed")
             return self._maybe_gross(stamp)
+        if ch.fired is None:
+            lag = ch.test.onset_lag()
+            idx = max(len(ch.stamps) - lag, 0)
+            ch.onset = ch.stamps[idx] if ch.stamps else stamp
         ch.fired = result
         ch.fired_stamp = stamp
-        lag = ch.test.onset_lag()
-        idx = max(len(ch.stamps) - lag, 0)
-        ch.onset = ch.stamps[idx] if ch.stamps else stamp
         return self._maybe_gross(stamp)
 
     def _maybe_gross(self, stamp: float) -> list[DetectorWarning]:
         micro, load = self._micro, self._load
         if self._gross:
             return []
+        # A channel can tell only once its test is armed in this stroke: one that has not seen
+        # enough of the stroke yet (a short stroke, a slow sensor) neither confirms nor vetoes.
         micro_on = (
             "micro_shear" in self.config.cues
             and micro.samples > 0
             and not micro.saturated
+            and micro.test.armed
             and stamp - micro.last_stamp < self.config.stale_after
         )
         load_on = (
             "load_stiffness" in self.config.cues
             and load.samples > 0
             and not load.saturated
+            and load.test.armed
             and stamp - load.last_stamp < self.config.stale_after
         )
         gross: _Channel | None = None
@@ -505,9 +549,11 @@ class SlipDetector:
             min(0.99, 0.6 + 0.05 * (result.statistic - self.config.threshold)),
             evidence,
         )
-        # Calibrate on a late estimate of the onset (at most 20 ms before the detection): a mu
-        # fitted too high only delays the model's warnings, one fitted too low raises them early.
-        self._calibrate(max(gross.onset, stamp - 0.02))
+        # Calibrate on the detection itself, which is after the true gross slip: a mu fitted too
+        # high only delays the model's warnings, one fitted too low raises them early (an onset
+        # estimate, or a fixed allowance before the detection, fell before the truth whenever the
+        # detection was quick, and the model's centre-zone warnings came 23-33 ms early).
+        self._calibrate(stamp)
         return out
 
     def _calibrate(self, onset: float) -> None:

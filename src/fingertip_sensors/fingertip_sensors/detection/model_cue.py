@@ -162,13 +162,14 @@ class ModelCue:
         if self._run is not None:
             self._run.stroke = StrokeState()
 
-    def _drive(self, dt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def _drive(self, dt: float, until: float = math.inf) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The times, base positions and base velocities of every step of a replay of the stage
-        history on a grid of ``dt``: the history taken as linear between its samples, each step
-        on the segment that ends at or after it (as ``_Run.step_to`` steps it live)."""
+        history on a grid of ``dt`` (up to ``until``): the history taken as linear between its
+        samples, each step on the segment that ends at or after it (as ``_Run.step_to`` steps it
+        live)."""
         h = np.asarray(self._history, dtype=np.float64)
         t0 = h[0, 0]
-        steps = math.floor(float(h[-1, 0] - t0) / dt + 1e-9)
+        steps = math.floor((min(float(h[-1, 0]), until) - t0) / dt + 1e-9)
         times = t0 + dt * np.arange(1, steps + 1)
         positions = np.interp(times, h[:, 0], h[:, 1])
         seg = np.clip(np.searchsorted(h[:, 0], times - 1e-12, side="left"), 1, len(h) - 1)
@@ -231,7 +232,9 @@ class ModelCue:
         def kinetic(mu: float) -> float:
             return mu if mu_k is None else min(mu_k, mu)
 
-        drive = self._drive(coarse)
+        # Only the history up to the target decides whether a mu lets go before it; what came
+        # after (one stage sample more or less, by how the topics happened to arrive) must not.
+        drive = self._drive(coarse, until=gross_slip_time)
 
         def gross(mu: float) -> float:
             stroke = self._replay(mu, kinetic(mu), coarse, drive).stroke

@@ -26,6 +26,10 @@ __all__ = ["PlateauResult", "PlateauTest"]
 
 _LAGS = (8, 16, 32, 64, 128)
 _DELAY = 128
+# A standardised residual enters the filters clipped to this: one outlier (a spike, a torn
+# frame) then moves no filter past the threshold, while a real plateau's residuals, which grow
+# sample by sample, are clipped only once they are already decisive.
+_Z_CLIP = 4.0
 
 
 @dataclass(frozen=True)
@@ -46,13 +50,23 @@ class PlateauTest:
 
     ``forget``: samples of memory of the line fit; ``min_fit``: samples in the fit before the
     test is armed; ``min_stiffness_z``: the fitted slope must be this many standard errors above
-    zero (a channel that does not follow the stage at all cannot plateau).
+    zero (a channel that does not follow the stage at all cannot plateau); ``max_slope_ratio``:
+    a plateau is confirmed only where the force's slope against the travel since the estimated
+    onset is below this share of the stick stiffness (a contact that slides stops following the
+    stage; one that softens as slip spreads, or a drifting bias, bends the line but does not
+    flatten it).
     """
 
     def __init__(
-        self, threshold: float = 5.5, forget: float = 1000.0, min_fit: int = 150, min_stiffness_z: float = 8.0
+        self,
+        threshold: float = 5.5,
+        forget: float = 1000.0,
+        min_fit: int = 150,
+        min_stiffness_z: float = 8.0,
+        max_slope_ratio: float = 0.5,
     ) -> None:
         self.threshold = threshold
+        self.max_slope_ratio = max_slope_ratio
         self._lam = 1.0 - 1.0 / forget
         self.min_fit = min_fit
         self.min_stiffness_z = min_stiffness_z
@@ -74,6 +88,7 @@ class PlateauTest:
         self.stiffness = math.nan
         self.stiffness_z = 0.0
         self.last_statistic = 0.0
+        self.last_slope_ratio = math.nan
 
     @property
     def armed(self) -> bool:
@@ -136,7 +151,7 @@ class PlateauTest:
         mx = self._sx / w
         sigma = math.sqrt(self._var * (1.0 + 1.0 / w) + (se * (s - mx)) ** 2)
         shortfall = a + k * s - load
-        z = shortfall / sigma
+        z = max(-_Z_CLIP, min(_Z_CLIP, shortfall / sigma))
         zs = self._z
         n = len(zs)
         acc_a, acc_b, norm, spread = self._a, self._b, self._norm, self._spread
@@ -158,9 +173,26 @@ class PlateauTest:
                 best, best_lag = stat, lag
         zs.append(z)
         self.last_statistic = best
-        if best > self.threshold:
+        if best > self.threshold and self._flat_since_onset(k):
             return PlateauResult(best, best_lag, k, shortfall)
         return None
+
+    def _flat_since_onset(self, k: float) -> bool:
+        """The force's least-squares slope against the travel over the samples since the most
+        likely onset (at least 8) is below ``max_slope_ratio`` of the stick stiffness k."""
+        lag = max(self.onset_lag(), 8)
+        recent = list(self._pending)[-lag:]
+        if len(recent) < 3:
+            return False
+        xs = np.fromiter((p[0] for p in recent), dtype=np.float64, count=len(recent))
+        ys = np.fromiter((p[1] for p in recent), dtype=np.float64, count=len(recent))
+        dx = xs - xs.mean()
+        sxx = float(dx @ dx)
+        if sxx <= 0.0:
+            return False
+        ratio = float(dx @ (ys - ys.mean())) / sxx / k
+        self.last_slope_ratio = ratio
+        return ratio < self.max_slope_ratio
 
     def onset_lag(self) -> int:
         """Samples back to the most likely onset of the ramp now under test (the ramp GLR's
