@@ -139,6 +139,8 @@ class SlipDetector:
         self._depth = math.nan
         self._moving = False
         self._direction = 0
+        self._last_direction = 0
+        self._contact_strokes = 0
         self._still_count = 0
         self.stroke = 0
         self._stroke_start = math.nan
@@ -291,6 +293,7 @@ class SlipDetector:
 
     def _new_contact(self, depth: float, stamp: float, position: float) -> None:
         self._depth = depth
+        self._contact_strokes = 0
         self._model_centre_zone = True
         self._mu_k_sliding = math.nan
         self._peak_ratio = 0.0
@@ -299,12 +302,25 @@ class SlipDetector:
             self._model.set_depth(depth, stamp, position)
 
     def _start_stroke(self, stamp: float, position: float, direction: int) -> None:
+        # A drag that stopped short of gross slip and goes on the same way resumes the same line
+        # of force against travel: the tests carry on (a fresh fit would need a few hundred
+        # samples of the resumed stroke before it could judge, and come late on a short one).
+        resume = direction == self._last_direction and not self._gross and self._contact_strokes > 0
         self.stroke += 1
-        self._direction = direction
+        self._contact_strokes += 1
+        self._direction = self._last_direction = direction
         self._stroke_start = stamp
-        self._stroke_s0 = position
         self._emitted = set()
         self._gross = False
+        if self._model is not None:
+            self._model.new_stroke(stamp)
+        if resume:
+            self._count("strokes_resumed")
+            for ch in (self._micro, self._load):
+                ch.fired = None
+                ch.recent.clear()
+            return
+        self._stroke_s0 = position
         for ch in (self._micro, self._load):
             ch.test.reset()
             ch.fired = None
@@ -318,8 +334,6 @@ class SlipDetector:
         self._load_k0 = math.nan
         self._stroke_peak = 0.0
         self._fz.reset_stroke()
-        if self._model is not None:
-            self._model.new_stroke(stamp)
 
     # -- forces ---------------------------------------------------------------------------
     def micro(self, stamp: float, fx: float, fz: float, my: float = 0.0) -> list[DetectorWarning]:
