@@ -493,6 +493,17 @@ class SlipDetector:
         ch.fired_stamp = stamp
         return self._maybe_gross(stamp)
 
+    def _load_mostly_sliding(self) -> bool:
+        """The load cell no longer follows the stage as it did at the stroke's start (its recent
+        slope under half its stick stiffness): most of the contact slides already, so its last
+        step to a plateau at gross slip is too small to show, and it cannot veto the micro
+        sensor's plateau (a small, stiff fingertip whose centre lets go last)."""
+        k0 = self._load_k0
+        if not (math.isfinite(k0) and k0 > 0):
+            return False
+        slope = self._load.test.recent_slope()
+        return math.isfinite(slope) and slope < 0.5 * k0
+
     def _maybe_gross(self, stamp: float) -> list[DetectorWarning]:
         micro, load = self._micro, self._load
         if self._gross:
@@ -524,7 +535,7 @@ class SlipDetector:
         ):
             gross = load
         elif micro_on and micro.fired is not None:
-            if not load_on or load.test.last_statistic > 2.0:
+            if not load_on or load.test.last_statistic > 2.0 or self._load_mostly_sliding():
                 gross = micro
             elif (KIND_CENTRE_ZONE_SLIP, SOURCE_SENSOR) not in self._emitted:
                 return self._emit(

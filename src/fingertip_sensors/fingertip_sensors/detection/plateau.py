@@ -177,6 +177,18 @@ class PlateauTest:
             return PlateauResult(best, best_lag, k, shortfall)
         return None
 
+    def recent_slope(self, samples: int = 100) -> float:
+        """The force's least-squares slope against the travel over the newest ``samples``
+        [N/m]; NaN with fewer than 8 or no travel among them."""
+        recent = list(self._pending)[-samples:]
+        if len(recent) < 8:
+            return math.nan
+        xs = np.fromiter((p[0] for p in recent), dtype=np.float64, count=len(recent))
+        ys = np.fromiter((p[1] for p in recent), dtype=np.float64, count=len(recent))
+        dx = xs - xs.mean()
+        sxx = float(dx @ dx)
+        return float(dx @ (ys - ys.mean())) / sxx if sxx > 0.0 else math.nan
+
     def _flat_since_onset(self, k: float) -> bool:
         """The force's least-squares slope against the travel over the samples since the most
         likely onset (at least 8) is below ``max_slope_ratio`` of the stick stiffness k."""
