@@ -12,6 +12,13 @@ fingertip_msgs/ContactSummary::
     uint32 count_stuck, count_slipping, uint8 centre_state, pad to 8
     float64 centre_shear, centre_normal, bool gross_slip, pad to 8, float64 time_to_gross_slip
 
+fingertip_msgs/ChainState::
+
+    the header, pad to 8, float64 base_position, base_velocity
+    then per sequence: pad to 4, uint32 n, pad to the element's size (also when n = 0), the elements
+    int32[] index, float64[] rest_position, position, velocity, friction, normal_force,
+    uint8[] state, float64[] first_slip_time
+
 geometry_msgs/WrenchStamped: the header, pad to 8, six float64 (force x y z, torque x y z).
 geometry_msgs/PointStamped: the header, pad to 8, three float64 (x y z).
 
@@ -19,14 +26,17 @@ The inputs are read the same way: taken raw, a stage or load-cell sample costs a
 instead of building a Python message. Messages in another encapsulation than plain little-endian
 CDR are left to rclpy (None).
 
-Pure Python (struct); the tests check the bytes against ``rclpy.serialization`` both ways.
+struct and numpy; the tests check the bytes against ``rclpy.serialization`` both ways.
 """
 
 from __future__ import annotations
 
 import struct
 
-__all__ = ["ContactCdr", "WrenchCdr", "read_point_stamped", "read_wrench_stamped"]
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["ChainCdr", "ContactCdr", "WrenchCdr", "read_point_stamped", "read_wrench_stamped"]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"
 _NS = 1_000_000_000
@@ -53,6 +63,36 @@ class ContactCdr:
         return self._pack(_ENCAPSULATION, sec, nanosec, self._frame, total_friction, total_normal_force,
                           friction_moment, stick_ratio, count_stuck, count_slipping, centre_state,
                           centre_shear, centre_normal, gross_slip, time_to_gross_slip)
+
+
+class ChainCdr:
+    """Serialised fingertip_msgs/ChainState for one frame_id, each array copied in one piece
+    (a typed ChainState is filled field by field, then converted again by rclpy)."""
+
+    def __init__(self, frame_id: str) -> None:
+        self._frame = _frame(frame_id)
+        self._head = struct.Struct(f"<4siI{len(self._frame)}s2d").pack
+        self._length = struct.Struct("<I").pack
+
+    def encode(self, stamp_ns: int, base_position: float, base_velocity: float,  # noqa: PLR0917
+               index: npt.ArrayLike, rest_position: npt.ArrayLike, position: npt.ArrayLike,
+               velocity: npt.ArrayLike, friction: npt.ArrayLike, normal_force: npt.ArrayLike,
+               state: npt.ArrayLike, first_slip_time: npt.ArrayLike) -> bytes:
+        sec, nanosec = divmod(stamp_ns, _NS)
+        head = self._head(_ENCAPSULATION, sec, nanosec, self._frame, base_position, base_velocity)
+        parts = [head]
+        offset = len(head) - 4  # CDR alignment counts from the end of the encapsulation
+        for values, dtype in ((index, "<i4"), (rest_position, "<f8"), (position, "<f8"), (velocity, "<f8"),
+                              (friction, "<f8"), (normal_force, "<f8"), (state, "u1"),
+                              (first_slip_time, "<f8")):
+            data = np.ascontiguousarray(values, dtype=dtype)
+            pad = -offset % 4
+            parts += [bytes(pad), self._length(data.size)]
+            offset += pad + 4
+            pad = -offset % data.itemsize  # also before no elements, as Fast CDR writes it
+            parts += [bytes(pad), data.tobytes()]
+            offset += pad + data.nbytes
+        return b"".join(parts)
 
 
 class WrenchCdr:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from fingertip_model.node_cdr import ContactCdr, WrenchCdr, read_point_stamped, read_wrench_stamped
+from fingertip_model.node_cdr import ChainCdr, ContactCdr, WrenchCdr, read_point_stamped, read_wrench_stamped
 
 serialization = pytest.importorskip("rclpy.serialization")
 msgs = pytest.importorskip("fingertip_msgs.msg")
@@ -57,3 +57,36 @@ def test_inputs_read_from_rclpy_bytes(frame: str) -> None:
     assert got is not None and got[0] == 5_000_000_006
     assert (got[1][0], got[1][2], got[1][4]) == (-0.1, 1.1, 0.2)
     assert read_point_stamped(b"\x00\x00\x00\x00" + bytes(40)) is None  # big-endian: left to rclpy
+
+
+@pytest.mark.parametrize(("frame", "n"),
+                         [("model", 13), ("model", 0), ("", 1), ("a_longer_frame_id", 2), ("m", 4001)])
+def test_chain_state_matches_rclpy(frame: str, n: int) -> None:
+    np = pytest.importorskip("numpy")
+    rng = np.random.default_rng(n)
+    index = np.arange(n) - n // 2
+    floats = [rng.normal(size=n) for _ in range(5)]
+    state = (rng.random(n) > 0.5).astype(np.uint8)
+    first = np.where(state == 1, rng.random(n), np.nan)
+    data = ChainCdr(frame).encode(1_700_000_003_000_000_009, 1e-3, -2e-3, index, *floats, state, first)
+    ref = msgs.ChainState()
+    ref.header.stamp.sec, ref.header.stamp.nanosec = 1_700_000_003, 9
+    ref.header.frame_id = frame
+    ref.base_position, ref.base_velocity = 1e-3, -2e-3
+    ref.index = index.astype(np.int32).tolist()
+    for name, values in zip(("rest_position", "position", "velocity", "friction", "normal_force"), floats,
+                            strict=True):
+        setattr(ref, name, values.tolist())
+    ref.state = state.tobytes()
+    ref.first_slip_time = first.tolist()
+    # Same length as rclpy's own (its padding bytes are left unset, so only the length compares).
+    assert len(data) == len(serialization.serialize_message(ref))
+    m = serialization.deserialize_message(data, msgs.ChainState)
+    assert (m.header.frame_id, m.header.stamp.sec, m.header.stamp.nanosec) == (frame, 1_700_000_003, 9)
+    assert (m.base_position, m.base_velocity) == (1e-3, -2e-3)
+    assert list(m.index) == index.tolist()
+    for name, values in zip(("rest_position", "position", "velocity", "friction", "normal_force"), floats,
+                            strict=True):
+        assert np.array_equal(np.asarray(getattr(m, name)), values)
+    assert bytes(m.state) == state.tobytes()
+    assert np.array_equal(np.asarray(m.first_slip_time), first, equal_nan=True)

@@ -12,11 +12,14 @@ run: every look-ahead runs its full horizon (2 s ahead), the costliest case; aft
 look-ahead is free (time to gross slip 0).
 
 Printed per case: the node's CPU share of one core (from /proc, user + system, over the
-measured window after a warm-up), the real-time factor (model time advanced per wall second,
+measured window after a warm-up; in all and per thread: the Python thread, Fast DDS's named
+threads), the real-time factor (model time advanced per wall second,
 from the contact summaries received), the rates received, the look-ahead refreshes per second and
 the node's own figures from /diagnostics (step cost, look-ahead cost, busy share). ``--core``
 measures the pure core alone (no ROS graph): CPU per sample and per look-ahead. ``--best-effort``
-also runs each case with the two output streams overridden to best effort. Nothing is asserted:
+also runs each case with the two output streams overridden to best effort. ``--floor`` runs,
+instead of the node, a bare rclpy node with the node's traffic and no model (``floor_node``): the
+least any rclpy node here spends on it. Nothing is asserted:
 the targets are the issue's (paper scene under 10 % of a core, N = 1000 in real time, the
 look-ahead at 20 Hz or faster within the same budget).
 """
@@ -54,13 +57,23 @@ def _executable() -> Path:
     return Path(get_package_prefix("fingertip_model")) / "lib" / "fingertip_model" / "model_node"
 
 
-def _cpu_seconds(pid: int) -> tuple[float, float]:
-    """CPU time [s] of the process's main thread (Python, the executor) and of all its threads."""
+def _cpu_seconds(pid: int) -> tuple[float, float, dict[str, float]]:
+    """CPU time [s] of the process's main thread, of all its threads, and per thread name (the DDS
+    threads are named by Fast DDS: dds.shm.* receive over shared memory, dds.ev.* run its timers,
+    dds.udp.* receive over UDP)."""
     def of(stat: Path) -> float:
         fields = stat.read_text().rsplit(")", 1)[1].split()
         return (int(fields[11]) + int(fields[12])) / _CLK_TCK  # utime, stime
 
-    return of(Path(f"/proc/{pid}/task/{pid}/stat")), of(Path(f"/proc/{pid}/stat"))
+    threads: dict[str, float] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            name = "main" if task.name == str(pid) else (task / "comm").read_text().strip()
+            name = name.rstrip("0123456789.") or name  # dds.shm.7001 and dds.shm.7003 together
+            threads[name] = threads.get(name, 0.0) + of(task / "stat")
+        except OSError:  # the thread ended meanwhile
+            continue
+    return of(Path(f"/proc/{pid}/task/{pid}/stat")), of(Path(f"/proc/{pid}/stat")), threads
 
 
 def _scene_params(scene: Scene) -> list[str]:
@@ -71,7 +84,9 @@ def _scene_params(scene: Scene) -> list[str]:
 
 
 def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: float, chain_rate: float,
-             rate: float, best_effort: bool = False) -> dict[str, Any]:
+             rate: float, best_effort: bool = False, command: list[str] | None = None) -> dict[str, Any]:
+    """One case: the node (or ``command``, a stand-in that takes the same stage and publishes the
+    same contact topic under ``--ros-args``) driven and measured."""
     # The benchmark needs a ROS graph, the package's cores do not.
     import rclpy  # noqa: PLC0415
     from diagnostic_msgs.msg import DiagnosticArray  # noqa: PLC0415
@@ -87,6 +102,8 @@ def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: floa
     node_args = [str(_executable()), "--ros-args", "-r", f"__ns:={ns}", *_scene_params(scene),
                  "-p", "mu:=scene", "-p", "motion:=stage", "-p", f"prediction_rate:={prediction_rate!r}",
                  "-p", f"chain_state_rate:={chain_rate!r}", "-p", "diagnostics_period:=1.0"]
+    if command is not None:
+        node_args = [*command, "--ros-args", "-r", f"__ns:={ns}"]
     if best_effort:
         for topic in ("contact", "chain_state"):
             override = f"qos_overrides.{ns}/fingertip/model/{topic}.publisher.reliability"
@@ -140,7 +157,7 @@ def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: floa
         t0_wall = time.time_ns()
         t0 = time.monotonic()
         k = 0
-        marks: dict[str, tuple[float, tuple[float, float], int, int]] = {}
+        marks: dict[str, tuple[float, tuple[float, float, dict[str, float]], int, int]] = {}
         total = warmup + seconds
         while True:
             now = time.monotonic() - t0
@@ -167,6 +184,7 @@ def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: floa
         wall = end[0] - start[0]
         cpu_share = (end[1][1] - start[1][1]) / wall
         main_share = (end[1][0] - start[1][0]) / wall
+        per_thread = {name: (cpu - start[1][2].get(name, 0.0)) / wall for name, cpu in end[1][2].items()}
         received = len(window)
         rtf = math.nan
         if received > 1:
@@ -175,6 +193,7 @@ def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: floa
             "case": case.name + (" (outputs best effort)" if best_effort else ""),
             "cantilevers": diagnostics.get("cantilevers", "?"),
             "cpu_share": cpu_share, "main_thread_share": main_share, "real_time_factor": rtf,
+            "thread_shares": per_thread,
             "stage_sent_per_s": rate,
             "contacts_per_s": received / wall, "chain_states_per_s": n_chains / wall,
             "diagnostics": report,
@@ -243,6 +262,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="measure the pure core's per-sample cost only (no ROS graph)")
     parser.add_argument("--best-effort", action="store_true",
                         help="also run each case with the outputs overridden to best effort")
+    parser.add_argument("--floor", action="store_true",
+                        help="instead of the node, a bare rclpy node with the node's traffic and no model "
+                             "(benchmark/floor_node.py), on an executor timer, on its own loop, and "
+                             "receiving only")
     args = parser.parse_args(argv)
     if os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST":
         print("model_node_bench: set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (. scripts/env.sh)",
@@ -260,6 +283,18 @@ def main(argv: list[str] | None = None) -> int:
                   f"{share:.1%} of a core at {args.rate:g} Hz with the look-ahead at "
                   f"{args.prediction_rate:g} Hz")
         return 0
+    if args.floor:
+        for mode in ("executor", "loop", "receive"):
+            command = [sys.executable, "-m", "fingertip_model.benchmark.floor_node", "--mode", mode]
+            result = run_case(known["paper"], seconds=args.seconds, warmup=args.warmup,
+                              prediction_rate=args.prediction_rate, chain_rate=args.chain_rate,
+                              rate=args.rate, command=command)
+            shares = sorted(result["thread_shares"].items(), key=lambda kv: -kv[1])
+            what = "receives only" if mode == "receive" else "+ one reliable ContactSummary per sample"
+            print(f"floor, {mode} ({what}): CPU {result['cpu_share']:.1%} of a core; per thread "
+                  + ", ".join(f"{name} {share:.1%}" for name, share in shares if share >= 0.001)
+                  + f"; received {result['contacts_per_s']:.0f} contact summaries/s")
+        return 0
     runs = [(name, False) for name in args.cases.split(",")]
     if args.best_effort:
         runs += [(name, True) for name in args.cases.split(",")]
@@ -274,6 +309,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  node CPU {result['cpu_share']:.1%} of a core ({result['main_thread_share']:.1%} in its "
               f"Python thread, the rest in the DDS threads), real-time factor "
               f"{result['real_time_factor']:.3f}, lag behind the clock {d.get('lag_behind_clock_s', '?')} s")
+        shares = sorted(result["thread_shares"].items(), key=lambda kv: -kv[1])
+        print("  per thread: " + ", ".join(f"{name} {share:.1%}" for name, share in shares if share >= 0.001))
         print(f"  received {result['contacts_per_s']:.0f} contact summaries/s, "
               f"{result['chain_states_per_s']:.0f} chain states/s; look-ahead refreshed "
               f"{d.get('predictions_per_s', '?')}/s (time to gross slip "

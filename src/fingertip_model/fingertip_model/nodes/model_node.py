@@ -8,9 +8,9 @@ the user's documentation.
 
 from __future__ import annotations
 
-import array
 import math
 import sys
+import threading
 import time
 from typing import Any
 
@@ -20,15 +20,17 @@ from geometry_msgs.msg import PointStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.serialization import deserialize_message
+from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 
 from fingertip_model import topics
-from fingertip_model.node_cdr import ContactCdr, WrenchCdr, read_point_stamped, read_wrench_stamped
+from fingertip_model.node_cdr import ChainCdr, ContactCdr, WrenchCdr, read_point_stamped, read_wrench_stamped
 from fingertip_model.online import MU_TOLERANCE, FeedOutcome, OnlineConfig, OnlineModel
 from fingertip_model.online_mu import MuTracker
 from fingertip_model.ros import qos
@@ -57,8 +59,9 @@ class _Polled(CallbackGroup):
 
     rclpy's wait-set executor costs several hundred microseconds of CPU per wake on the project's
     machine (a node that only echoes a 1 kHz stream used 40 % of a core), far more than a model
-    step. The inputs are therefore taken off their queues by the node itself on a timer
-    (``input_period``), every waiting sample in one wake.
+    step. The inputs are therefore taken off their queues by the node itself every
+    ``input_period``, every waiting sample in one wake: on the node's own loop when it runs as its
+    process (``ModelNode.spin``), on a timer when another executor spins it.
     """
 
     def can_execute(self, entity: Any) -> bool:
@@ -160,12 +163,6 @@ def _specs(scene: Scene) -> list[ParameterSpec]:
     ]
 
 
-def _f64(values: Any) -> array.array[float]:
-    out = array.array("d")
-    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
-    return out
-
-
 class ModelNode(Node):
     """The model node; see the module docstring and the package README."""
 
@@ -179,6 +176,9 @@ class ModelNode(Node):
             raise StartupError(f"parameter scene={source!r} refused: {error}") from error
         self._ready = False
         self._candidate: Scene | None = None
+        # The inputs are taken on the node's own loop while the executor serves parameters, the
+        # service and the timers in another thread (spin); this keeps them apart.
+        self._lock = threading.RLock()
         # Registered before the ParameterSet's own check, which rclpy then calls first (it puts
         # each new callback in front): a value of the wrong type or range is refused there
         # before the scene as a whole is checked here.
@@ -238,12 +238,14 @@ class ModelNode(Node):
         # Per-sample messages go out serialised (node_cdr): a typed publish converts them field
         # by field, the largest cost per sample; the publisher's handle takes the bytes as they are.
         self._contact_cdr = ContactCdr("model")
+        self._chain_cdr = ChainCdr("model")
         self._micro_cdr = WrenchCdr("micro_sensor")
         self._load_cdr = WrenchCdr("load_cell")
         self._reset_counters()
         self._report_prev = self._snapshot()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(p["diagnostics_period"], self._report, clock=steady)
+        self._input_timer: Timer | None = None
         if self._polled is not None:
             self._input_timer = self.create_timer(p["input_period"], self._take_inputs, clock=steady)
         self._ready = True
@@ -262,6 +264,10 @@ class ModelNode(Node):
 
     def _check_scene(self, parameters: list[Parameter[Any]]) -> SetParametersResult:
         """A run-time change of scene values: the scene as a whole must stay valid."""
+        with self._lock:
+            return self._check_scene_locked(parameters)
+
+    def _check_scene_locked(self, parameters: list[Parameter[Any]]) -> SetParametersResult:
         if not self._ready:
             return SetParametersResult(successful=True)
         changes = {q.name: q.value for q in parameters if q.name in _SCENE_KEYS}
@@ -278,6 +284,10 @@ class ModelNode(Node):
         return SetParametersResult(successful=True)
 
     def _on_parameter(self, name: str, value: Any) -> None:
+        with self._lock:
+            self._apply_parameter(name, value)
+
+    def _apply_parameter(self, name: str, value: Any) -> None:
         if name in _SCENE_KEYS and self._candidate is not None:
             self._scene, self._candidate = self._candidate, None
             self.model.set_scene(self._scene)
@@ -320,8 +330,62 @@ class ModelNode(Node):
         stamp = msg.header.stamp
         self._stage_sample(stamp.sec * 1_000_000_000 + stamp.nanosec, msg.point.x, msg.point.z)
 
+    def spin(self, executor: Executor) -> int:
+        """Run the node (``run_node`` calls this): the inputs on this thread's own ``input_period``
+        loop, the executor in a second thread for parameters, ``~/reset`` and the timers.
+
+        An rclpy timer spun by the executor builds a wait set in Python on every wake, which cost
+        more than the model's own work per wake here (the package README's cost section), so the
+        executor only wakes for what is rare.
+        """
+        period = self.params["input_period"]
+        if self._input_timer is None or period <= 0.0:
+            executor.spin()
+            return 0
+        self.destroy_timer(self._input_timer)
+        self._input_timer = None
+        failure: list[BaseException] = []
+
+        def serve() -> None:
+            try:
+                executor.spin()
+            except ExternalShutdownException:
+                pass
+            except BaseException as error:
+                if self.context.ok():  # not the shutdown itself: re-raised on the node's thread
+                    failure.append(error)
+
+        server = threading.Thread(target=serve, name="model_node executor", daemon=True)
+        server.start()
+        period_ns = round(period * 1e9)
+        tick = time.monotonic_ns()
+        try:
+            while self.context.ok() and server.is_alive():
+                tick += period_ns
+                delay = tick - time.monotonic_ns()
+                if delay > 0:
+                    time.sleep(delay * 1e-9)
+                elif delay < -period_ns:
+                    tick = time.monotonic_ns()  # held up: the backlog goes in this one wake
+                try:
+                    self._take_inputs()
+                except Exception:
+                    if self.context.ok():
+                        raise
+                    break  # shut down (a signal) while taking: the take's error is the shutdown
+        finally:
+            executor.shutdown()
+            server.join()
+        if failure:
+            raise failure[0]
+        return 0
+
     def _take_inputs(self) -> None:
         """Every waiting load-cell, then stage sample, taken raw (input_period > 0)."""
+        with self._lock:
+            self._take_waiting()
+
+    def _take_waiting(self) -> None:
         load, stage = self._load_sub, self._stage_sub
         if load is not None:
             with load.handle:
@@ -358,7 +422,11 @@ class ModelNode(Node):
         self._process(stamp_ns, s, depth)
 
     def _on_script(self) -> None:
-        if self._script_done:
+        with self._lock:
+            self._script_step()
+
+    def _script_step(self) -> None:
+        if self._script_timer is None or self._script_done:
             return
         if self.params["motion"] == "auto" and self.count_publishers(topics.STAGE) > 0:
             return  # a stage is there: wait for its samples
@@ -476,28 +544,17 @@ class ModelNode(Node):
 
     def _publish_chain(self) -> None:
         prof = self.model.profile()
-        msg = ChainState()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(prof.stamp_ns, 1_000_000_000)
-        msg.header.frame_id = "model"
-        msg.base_position = prof.base_position
-        msg.base_velocity = prof.base_velocity
-        index = array.array("i")
-        index.frombytes(prof.index.astype(np.int32).tobytes())
-        msg.index = index
-        msg.rest_position = _f64(prof.rest_position)
-        msg.position = _f64(prof.position)
-        msg.velocity = _f64(prof.velocity)
-        msg.friction = _f64(prof.friction)
-        msg.normal_force = _f64(prof.normal_force)
-        state = array.array("B")
-        codes = np.where(prof.stuck, ChainState.STATE_STICK, ChainState.STATE_SLIP).astype(np.uint8)
-        state.frombytes(codes.tobytes())
-        msg.state = state
-        msg.first_slip_time = _f64(prof.first_slip_time)
-        self._pub_chain.publish(msg)
+        codes = np.where(prof.stuck, ChainState.STATE_STICK, ChainState.STATE_SLIP)
+        self._pub_chain.publish(self._chain_cdr.encode(
+            prof.stamp_ns, prof.base_position, prof.base_velocity, prof.index, prof.rest_position,
+            prof.position, prof.velocity, prof.friction, prof.normal_force, codes, prof.first_slip_time))
 
     # -- service -------------------------------------------------------------------------------
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            return self._reset_run(response)
+
+    def _reset_run(self, response: Trigger.Response) -> Trigger.Response:
         self.get_logger().info(f"~/reset at model stamp {self.model.stamp_ns} ns")
         self._restart()
         self._script_start = None
@@ -524,6 +581,10 @@ class ModelNode(Node):
                 "bridged": st.bridged_gaps, "resets": st.resets + st.resyncs}
 
     def _report(self) -> None:
+        with self._lock:
+            self._publish_report()
+
+    def _publish_report(self) -> None:
         now, prev = self._snapshot(), self._report_prev
         self._report_prev = now
         d = {k: now[k] - prev[k] for k in now}
