@@ -85,8 +85,8 @@ def _scene_params(scene: Scene) -> list[str]:
 
 def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: float, chain_rate: float,
              rate: float, best_effort: bool = False, command: list[str] | None = None) -> dict[str, Any]:
-    """One case: the node (or ``command``, a stand-in that takes the same stage and publishes the
-    same contact topic under ``--ros-args``) driven and measured."""
+    """One case: the node (or ``command``, a stand-in given the node's arguments after its own, that
+    takes the same stage and publishes the same contact topic) driven and measured."""
     # The benchmark needs a ROS graph, the package's cores do not.
     import rclpy  # noqa: PLC0415
     from diagnostic_msgs.msg import DiagnosticArray  # noqa: PLC0415
@@ -99,11 +99,9 @@ def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: floa
     ns = f"/bench{os.getpid()}_{case.name}"
     scene = case.scene
     velocity = scene.velocity / 10.0
-    node_args = [str(_executable()), "--ros-args", "-r", f"__ns:={ns}", *_scene_params(scene),
+    node_args = [*(command or [str(_executable())]), "--ros-args", "-r", f"__ns:={ns}", *_scene_params(scene),
                  "-p", "mu:=scene", "-p", "motion:=stage", "-p", f"prediction_rate:={prediction_rate!r}",
                  "-p", f"chain_state_rate:={chain_rate!r}", "-p", "diagnostics_period:=1.0"]
-    if command is not None:
-        node_args = [*command, "--ros-args", "-r", f"__ns:={ns}"]
     if best_effort:
         for topic in ("contact", "chain_state"):
             override = f"qos_overrides.{ns}/fingertip/model/{topic}.publisher.reliability"

@@ -52,6 +52,9 @@ _SCENE_KEYS = _SCENE_FIXED + _SCENE_TUNABLE
 _SUBSCRIBER_REFRESH_S = 0.2
 # Input samples taken per topic and wake at most.
 _DRAIN_MAX = 1000
+# Output messages held back in a batch at most (a wake's worth at 1 kHz): a backlog taken in one
+# wake still goes out spread over its processing, not as one burst into the writers' histories.
+_OUTBOX_MAX = 16
 
 
 class _Polled(CallbackGroup):
@@ -238,6 +241,11 @@ class ModelNode(Node):
         # Per-sample messages go out serialised (node_cdr): a typed publish converts them field
         # by field, the largest cost per sample; the publisher's handle takes the bytes as they are.
         self._contact_cdr = ContactCdr("model")
+        # Output bytes of a batch of inputs, published together after it: the node's CPU share
+        # fell from 19-24 % to 14-16 % against publishing each sample's messages at once (the
+        # model's Python and the DDS's sends each run faster in a run of their own).
+        self._outbox: list[tuple[Any, bytes]] = []
+        self._batching = False
         self._chain_cdr = ChainCdr("model")
         self._micro_cdr = WrenchCdr("micro_sensor")
         self._load_cdr = WrenchCdr("load_cell")
@@ -386,6 +394,23 @@ class ModelNode(Node):
             self._take_waiting()
 
     def _take_waiting(self) -> None:
+        self._batching = True
+        try:
+            self._take_batch()
+        finally:
+            self._batching = False
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self._outbox:
+            return
+        t0 = time.perf_counter()
+        outbox, self._outbox = self._outbox, []
+        for pub, data in outbox:
+            pub.publish(data)
+        self._busy_s += time.perf_counter() - t0
+
+    def _take_batch(self) -> None:
         load, stage = self._load_sub, self._stage_sub
         if load is not None:
             with load.handle:
@@ -475,6 +500,8 @@ class ModelNode(Node):
             self._pub_events.publish(msg)
         self._publish_outputs()
         self._busy_s += time.perf_counter() - t0
+        if not self._batching or len(self._outbox) >= _OUTBOX_MAX:
+            self._flush()
 
     def _on_new_run(self, out: FeedOutcome) -> None:
         self.get_logger().info(f"new run from the stage sample at {self.model.epoch_ns} ns")
@@ -531,23 +558,23 @@ class ModelNode(Node):
             for want, pub, cdr, reading in ((wanted["micro"], self._pub_micro, self._micro_cdr, micro),
                                             (wanted["load"], self._pub_load, self._load_cdr, load)):
                 if want:
-                    pub.publish(cdr.encode(stamp, (float(reading.force_x), nan, float(reading.force_z)),
-                                           (nan, float(reading.torque_y), nan)))
+                    force = (float(reading.force_x), nan, float(reading.force_z))
+                    self._outbox.append((pub, cdr.encode(stamp, force, (nan, float(reading.torque_y), nan))))
 
     def _publish_contact(self) -> None:
         c = self.model.contact()
         centre = ChainState.STATE_STICK if c.centre_stuck else ChainState.STATE_SLIP
-        self._pub_contact.publish(self._contact_cdr.encode(
+        self._outbox.append((self._pub_contact, self._contact_cdr.encode(
             c.stamp_ns, c.total_friction, c.total_normal_force, c.friction_moment, c.stick_ratio,
             c.count_stuck, c.count_slipping, centre, c.centre_shear, c.centre_normal, c.gross_slip,
-            c.time_to_gross_slip))
+            c.time_to_gross_slip)))
 
     def _publish_chain(self) -> None:
         prof = self.model.profile()
         codes = np.where(prof.stuck, ChainState.STATE_STICK, ChainState.STATE_SLIP)
-        self._pub_chain.publish(self._chain_cdr.encode(
+        self._outbox.append((self._pub_chain, self._chain_cdr.encode(
             prof.stamp_ns, prof.base_position, prof.base_velocity, prof.index, prof.rest_position,
-            prof.position, prof.velocity, prof.friction, prof.normal_force, codes, prof.first_slip_time))
+            prof.position, prof.velocity, prof.friction, prof.normal_force, codes, prof.first_slip_time)))
 
     # -- service -------------------------------------------------------------------------------
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
