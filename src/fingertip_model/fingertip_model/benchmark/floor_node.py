@@ -5,10 +5,12 @@
 A node without a model that does only model_node's I/O: it takes the stage samples raw off a
 subscription the executor leaves alone, every 10 ms, and publishes one ContactSummary per sample
 (the sample's stamp, fixed values) on a reliable keep-last 100 writer, as model_node does.
-``--mode executor`` takes the samples on an rclpy timer spun by the SingleThreadedExecutor;
-``loop`` on its own sleep loop with the executor spinning in a second thread (model_node's
-``spin``); ``receive`` as ``loop`` but publishes nothing. ``model_node_bench --floor`` runs the
-three against the benchmark's stage and subscriber. A measuring stick, not part of the suite.
+``--mode executor`` takes the samples on an rclpy timer spun by the SingleThreadedExecutor and
+publishes each as it is taken (model_node before its own loop); ``loop`` takes them on its own
+sleep loop, with the executor spinning in a second thread, and publishes a wake's messages after
+taking them (model_node's ``spin``); ``receive`` as ``loop`` but publishes nothing.
+``model_node_bench --floor`` runs the three against the benchmark's stage and subscriber. A
+measuring stick, not part of the suite.
 """
 
 from __future__ import annotations
@@ -47,16 +49,24 @@ def main(argv: list[str] | None = None) -> int:
     cdr = ContactCdr("model")
     publish = args.mode != "receive"
 
+    batch = args.mode == "loop"
+
     def take() -> None:
+        outbox = []
         with stage.handle:
             while True:
                 taken = stage.handle.take_message(PointStamped, True)
                 if taken is None:
-                    return
+                    break
                 point = read_point_stamped(taken[0])
                 if publish and point is not None:
-                    pub.publish(cdr.encode(point[0], 0.1, 1.0, 0.0, 1.0, 13, 0, 1, 0.0, 0.1, False,
-                                           float("inf")))
+                    data = cdr.encode(point[0], 0.1, 1.0, 0.0, 1.0, 13, 0, 1, 0.0, 0.1, False, float("inf"))
+                    if batch:
+                        outbox.append(data)
+                    else:
+                        pub.publish(data)
+        for data in outbox:
+            pub.publish(data)
 
     executor = SingleThreadedExecutor()
     executor.add_node(node)

@@ -288,7 +288,8 @@ def main(argv: list[str] | None = None) -> int:
                               prediction_rate=args.prediction_rate, chain_rate=args.chain_rate,
                               rate=args.rate, command=command)
             shares = sorted(result["thread_shares"].items(), key=lambda kv: -kv[1])
-            what = "receives only" if mode == "receive" else "+ one reliable ContactSummary per sample"
+            what = {"executor": "+ one reliable ContactSummary per sample, each as taken",
+                    "loop": "+ the same, a wake's together", "receive": "receives only"}[mode]
             print(f"floor, {mode} ({what}): CPU {result['cpu_share']:.1%} of a core; per thread "
                   + ", ".join(f"{name} {share:.1%}" for name, share in shares if share >= 0.001)
                   + f"; received {result['contacts_per_s']:.0f} contact summaries/s")
