@@ -241,9 +241,9 @@ class ModelNode(Node):
         # Per-sample messages go out serialised (node_cdr): a typed publish converts them field
         # by field, the largest cost per sample; the publisher's handle takes the bytes as they are.
         self._contact_cdr = ContactCdr("model")
-        # Output bytes of a batch of inputs, published together after it: the node's CPU share
-        # fell from 19-24 % to 14-16 % against publishing each sample's messages at once (the
-        # model's Python and the DDS's sends each run faster in a run of their own).
+        # A wake's output bytes are published together after its samples are processed: the
+        # model's Python and the DDS's sends each run faster in a run of their own (the paper
+        # scene's node went from 19-24 % to 14-16 % of a core with it; the package README).
         self._outbox: list[tuple[Any, bytes]] = []
         self._batching = False
         self._chain_cdr = ChainCdr("model")
