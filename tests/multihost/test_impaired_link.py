@@ -115,13 +115,6 @@ def trial(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, list[di
     return bag, tip, [json.loads(line) for line in offline.read_text().splitlines()]
 
 
-# Passed on its own branch; fails on main since the recorder rework (bag_record's own take loop
-# and MCAP writer) was merged beside it: the far recording differs from the near reference or is
-# out of order. Open in issue 18.
-_AFTER_RECORDER_REWORK = "fails since the recorder rework was merged (see the comment above); issue 18"
-
-
-@pytest.mark.skip(reason=_AFTER_RECORDER_REWORK)
 @pytest.mark.parametrize(
     ("impaired", "reorder"),
     [pytest.param(False, False, id="clean", marks=comparison),

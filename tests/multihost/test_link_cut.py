@@ -89,13 +89,6 @@ def wait_for(condition: Callable[[], bool], what: str, timeout: float = 120.0) -
         time.sleep(1.0)
 
 
-# Passed on its own branch; fails on main since the recorder rework (bag_record's own take loop
-# and MCAP writer) was merged beside it: the far recording differs from the near reference or is
-# out of order. Open in issue 18.
-_AFTER_RECORDER_REWORK = "fails since the recorder rework was merged (see the comment above); issue 18"
-
-
-@pytest.mark.skip(reason=_AFTER_RECORDER_REWORK)
 def test_the_far_recorder_gets_all_of_a_2_s_cut_and_counts_what_a_10_s_cut_loses(
     make_lab: Callable[..., Lab], figures: Callable[..., None]
 ) -> None:

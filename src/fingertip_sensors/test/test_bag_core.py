@@ -376,6 +376,24 @@ def test_sequence_gaps_count_what_a_subscription_missed() -> None:
     assert gaps.missed("q", 1) == 0 and gaps.missed("p", 1) == 0  # another publisher; a restart
 
 
+def test_take_order_times_keep_held_back_samples_behind_the_resent_one(tmp_path: Path, store: Any) -> None:
+    from fingertip_sensors.bags.recorder import TakeOrderTimes  # noqa: PLC0415
+
+    # Taken in order 0..5; 1 was lost and resent at 900, after 2..4 had arrived (and waited for it).
+    received = [100, 900, 300, 400, 500, 1000]
+    times = TakeOrderTimes()
+    stamps = [times.time(0, r) for r in received]
+    assert stamps == [100, 900, 901, 902, 903, 1000]
+    assert times.time(1, 50) == 50 and times.time(1, 50) == 51  # topics apart; a tie moves on too
+    recorder, _ = _recorder(tmp_path, store)
+    recorder.start()
+    for i, stamp in enumerate(stamps):
+        recorder.push(0, stamp, stamp, i.to_bytes(2, "little"))
+    recorder.close()
+    with open_bag(tmp_path / "r") as bag:  # read back in log-time order: the order taken
+        assert [int.from_bytes(m.data, "little") for m in bag.messages()] == list(range(6))
+
+
 def _recorder(tmp_path: Path, store: Any, **options: Any) -> tuple[Any, list[str]]:
     from fingertip_sensors.bags.recorder import Recorder, RecordOptions  # noqa: PLC0415
 

@@ -16,6 +16,10 @@ kept in ``lost_messages.yaml`` beside the storage files while recording (it surv
 ``bag_reindex`` folds it into the metadata), and written into ``metadata.yaml`` as
 ``custom_data["fingertip_sensors.lost_messages"]`` when the bag is closed.
 
+Readers play a bag in log-time order, so within a topic the recorder's log times increase in the
+order the messages were taken (``TakeOrderTimes``): the DDS receive time, except where a sample
+was held back behind a resent one.
+
 In snapshot mode nothing is written until ``snapshot()``: the writer thread keeps the newest
 ``max_cache_size`` bytes (and, with ``snapshot_duration``, at most that much time) in a ring, and
 a snapshot writes the ring into the bag, as ``ros2 bag record --snapshot-mode`` does.
@@ -44,6 +48,7 @@ __all__ = [
     "RecordOptions",
     "Recorder",
     "SequenceGaps",
+    "TakeOrderTimes",
     "TopicFilter",
     "read_lost_sidecar",
 ]
@@ -127,6 +132,32 @@ class SequenceGaps:
         if last is None or sequence <= last:
             return 0
         return sequence - last - 1
+
+
+class TakeOrderTimes:
+    """Log times that keep each topic's messages in the order they were taken.
+
+    A reliable subscription hands over a publisher's samples in order, but each carries the time
+    its own datagram arrived. When a sample was lost on the wire and resent (a lossy link, the
+    backlog after a cut), the samples behind it arrived before it and were held until it came:
+    their receive times are earlier than its. Bag readers order by log time, so those times would
+    put the held samples before the one they waited for. A time not later than the topic's last
+    one is therefore replaced by that one + 1 ns, which is about when the held sample could first
+    be taken. (A system clock stepped back holds a topic's times just above the last one until
+    it has caught up again.)
+    """
+
+    def __init__(self) -> None:
+        self._last: dict[int, int] = {}
+
+    def time(self, topic: int, received_ns: int) -> int:
+        """The log time [ns] of the next message taken on topic index ``topic``, received at
+        ``received_ns``."""
+        last = self._last.get(topic)
+        if last is not None and received_ns <= last:
+            received_ns = last + 1
+        self._last[topic] = received_ns
+        return received_ns
 
 
 @dataclass(frozen=True)

@@ -44,7 +44,13 @@ from std_srvs.srv import Trigger
 
 from fingertip_sensors.bags.qos import load_qos_overrides, subscription_choice
 from fingertip_sensors.bags.reader import BagError
-from fingertip_sensors.bags.recorder import Recorder, RecordOptions, SequenceGaps, TopicFilter
+from fingertip_sensors.bags.recorder import (
+    Recorder,
+    RecordOptions,
+    SequenceGaps,
+    TakeOrderTimes,
+    TopicFilter,
+)
 from fingertip_sensors.bags.typestore import interface_dirs, make_typestore, message_definition
 from fingertip_sensors.bags.writer import McapBagWriter
 from fingertip_sensors.nodes._bag_qos import to_rclpy, to_rosbags
@@ -204,7 +210,7 @@ class BagRecordNode(Node):
     # --- intake thread: take every message of every subscription ------------------------------
     def _take(self) -> None:
         push, count_loss = self.recorder.push, self.recorder.count_dds_loss
-        gaps = SequenceGaps()
+        gaps, in_order = SequenceGaps(), TakeOrderTimes()
         clock = self.get_clock()
         sim_time = self._sim_time
         version, subs, wait_set = -1, list(self._subs), None
@@ -231,7 +237,10 @@ class BagRecordNode(Node):
                                 missed = gaps.missed((index, gid["data"] if gid else None), sequence)
                                 if missed:
                                     count_loss(index, missed)
-                            received = clock.now().nanoseconds if sim_time else info["received_timestamp"]
+                            # With sim time the clock is read here, in take order already; a clock
+                            # that jumps back (a looped replay's /clock) is recorded as it jumped.
+                            received = (clock.now().nanoseconds if sim_time
+                                        else in_order.time(index, info["received_timestamp"]))
                             push(index, received, info["source_timestamp"], data)
         except Exception as err:  # the context went away under the thread (shutdown): stop recording
             if not self.stop_requested.is_set():
