@@ -116,7 +116,7 @@ def test_the_far_recorder_gets_all_of_a_2_s_cut_and_counts_what_a_10_s_cut_loses
         up, wall_up = lab.restore(), time.time_ns()
         cuts.append({"s": seconds, "cut": cut, "up": up, "wall_cut": wall_cut, "wall_up": wall_up,
                      "rss": rss_cut})
-        # Long enough for the recorder to catch up with the backlog (it writes at 1.5-3 kHz here).
+        # Long enough for the recorder to catch up with the backlog (it wrote 9-14 kHz while behind here).
         wait_peer(ref_out, "count", peer_status(ref_out)["count"] + int(500 * seconds) + 1500, reference)
     stopped = time.monotonic_ns()
     emulator.stop()
