@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from fingertip_model.ros.graph import GraphRepair
 from fingertip_model.ros.qos import EVENTS
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
@@ -59,6 +60,7 @@ def main() -> int:
     parser.add_argument("--expect-nodes", default="")
     parser.add_argument("--expect-subscriber", default="")
     parser.add_argument("--expect-publisher", default="")
+    parser.add_argument("--repair-graph", action="store_true")
     args = parser.parse_args()
 
     stop = False
@@ -71,6 +73,7 @@ def main() -> int:
     signal.signal(signal.SIGTERM, on_signal)
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = rclpy.create_node(args.name)
+    repair = GraphRepair(node) if args.repair_graph else None
     arrivals: list[int] = []
     stamps: list[int] = []
     warnings: list[dict[str, Any]] = []
@@ -139,7 +142,7 @@ def main() -> int:
                                        "whole": graph[-1][1] if graph else None}))
             os.replace(tmp, status)
     out.write_text(json.dumps({"arrivals_ns": arrivals, "stamps_ns": stamps, "warnings": warnings,
-                               "graph": graph}))
+                               "graph": graph, "republished": repair.republished if repair else None}))
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

@@ -3,7 +3,11 @@ each other's endpoints again once the link is back, within one announcement peri
 shortened here (2 s, or 4 s with a 3 s announcement period, instead of the shipped 20 s) so that
 the test cuts for seconds rather than 25 s; how long the return takes depends on the announcement
 period: the shipped 0.5 s, or Fast DDS's 3 s for comparison. The node names (the rmw graph cache,
-``ros2 node list``) are measured too but not asserted: here they did not come back."""
+``ros2 node list``) come back only because every process republishes its own when it sees a node
+appear (``fingertip_model.ros.graph.GraphRepair``: the suite's nodes through ``run_node``, the
+test's peers with ``--repair-graph``); without it they did not come back at all. With the shipped
+period the graph is to be whole again within 1 s of the link's return, on both hosts; a suite
+node (``stage_emulator``) on host a shows that the nodes run the repair."""
 
 from __future__ import annotations
 
@@ -59,10 +63,13 @@ def test_after_a_cut_longer_than_the_lease_the_hosts_find_each_other_again(
     lab = make_lab(profile=short_lease_profile(tmp_path / "profiles", lease_s, announce_s))
     w = lab.workdir
     listen_out, watch_out = w / "listen.json", w / "watch.json"
-    lab.peer("a", "talker", w / "talker.json", "--talk", TOPIC, "--rate", "100")
-    watcher = lab.peer("a", "watcher", watch_out, "--expect-nodes", "listener", "--expect-subscriber", TOPIC)
+    talker = lab.peer("a", "talker", w / "talker.json", "--talk", TOPIC, "--rate", "100", "--repair-graph")
+    stage = lab.node("a", "stage_emulator", ["rate:=10.0"])
+    watcher = lab.peer("a", "watcher", watch_out, "--expect-nodes", "listener", "--expect-subscriber", TOPIC,
+                       "--repair-graph")
     listener = lab.peer("b", "listener", listen_out, "--count", TOPIC,
-                        "--expect-nodes", "talker,watcher", "--expect-publisher", TOPIC)
+                        "--expect-nodes", "talker,watcher,stage_emulator", "--expect-publisher", TOPIC,
+                        "--repair-graph")
     wait_peer(listen_out, "count", 100, listener)
     wait_whole(listen_out, True, "host b to see all of host a")
     wall_cut, cut = time.time_ns(), lab.cut()
@@ -72,7 +79,7 @@ def test_after_a_cut_longer_than_the_lease_the_hosts_find_each_other_again(
     up = lab.restore()
     wait_peer(listen_out, "count", peer_status(listen_out)["count"] + 300, listener)
     time.sleep(2.0)  # a little longer, for the node names
-    for process in (listener, watcher):
+    for process in (listener, watcher, talker, stage):
         assert process.stop() == 0, process.text()
     heard, seen_from_a = peer_result(listen_out), peer_result(watch_out)
     b_graph, a_graph = heard["graph"], seen_from_a["graph"]
@@ -81,6 +88,7 @@ def test_after_a_cut_longer_than_the_lease_the_hosts_find_each_other_again(
     endpoint_back = first_after(b_graph, up, lambda lack: f"publisher of {TOPIC}" not in lack)
     subscriber_back = first_after(a_graph, up, lambda lack: f"subscriber of {TOPIC}" not in lack)
     names_back = first_after(b_graph, up, lambda lack: lack == "")
+    a_names_back = first_after(a_graph, up, lambda lack: lack == "")
     data_back = min(t for s, t in zip(heard["stamps_ns"], heard["arrivals_ns"], strict=True)
                     if s > wall_cut + 100 * MS and t > up)
 
@@ -96,7 +104,13 @@ def test_after_a_cut_longer_than_the_lease_the_hosts_find_each_other_again(
         a_sees_subscriber_again_ms=ms(subscriber_back),
         first_new_sample_ms=ms(data_back),
         b_sees_node_names_again_ms=ms(names_back),
+        a_sees_node_names_again_ms=ms(a_names_back),
         b_missing_at_end=b_graph[-1][2],
+        republished={"talker": peer_result(w / "talker.json")["republished"],
+                     "watcher": seen_from_a["republished"], "listener": heard["republished"]},
     )
     assert dropped is not None and dropped < up, "the cut did not outlast the lease"
     assert endpoint_back is not None and subscriber_back is not None, (b_graph, a_graph)
+    assert names_back is not None and a_names_back is not None, (b_graph, a_graph)
+    if announce_s < 1.0:
+        assert max(names_back, a_names_back) - up < 1_000 * MS, (ms(names_back), ms(a_names_back))

@@ -7,7 +7,8 @@ as one line per reason, ``<node>: cannot start: <reason>``, and ends it with the
 2 unless the node documents another for that cause (the bag nodes exit 1 for a bag they cannot
 play or write), as the package READMEs document. A node that needs its own loop (a recorder
 that must close its bag on SIGINT) defines ``spin(executor) -> int`` and returns its exit status
-from it.
+from it. Every node also runs a ``GraphRepair`` (``ros.graph``), so that after an outage longer
+than the participants' lease the other hosts see its name again, not only its endpoints.
 
     def main(args: list[str] | None = None) -> None:
         sys.exit(run_node(ModelNode, args))
@@ -22,6 +23,8 @@ from typing import Any
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
+
+from fingertip_model.ros.graph import GraphRepair
 
 __all__ = ["StartupError", "run_node"]
 
@@ -53,6 +56,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *, name
                 for reason in error.reasons:
                     print(f"{label}: cannot start: {reason}", file=sys.stderr)
                 return error.status
+            GraphRepair(node)  # its timer belongs to the node, which keeps it
             executor: Executor = (MultiThreadedExecutor(num_threads=threads) if threads > 1
                                   else SingleThreadedExecutor())
             executor.add_node(node)
