@@ -133,6 +133,11 @@ def test_the_far_recorder_gets_all_of_a_2_s_cut_and_counts_what_a_10_s_cut_loses
     got, received = bag_stamps(bag)
     graph_log = peer_result(graph_out)
 
+    # Host a's subscriber can match the driver a little later than the recorder across the link
+    # (seen: 127 ms later): what the bag holds from before the reference's first sample cannot be
+    # checked against it. Only a leading run is set aside; an older sample further on still fails.
+    early = next((i for i, stamp in enumerate(got) if stamp >= sent[0]), len(got))
+    got, received = got[early:], received[early:]
     # Order kept, nothing twice, nothing the driver did not send; and the tail arrived.
     index = {stamp: i for i, stamp in enumerate(sent)}
     assert len(index) == len(sent), "the driver's own stamps repeat"
@@ -147,6 +152,7 @@ def test_the_far_recorder_gets_all_of_a_2_s_cut_and_counts_what_a_10_s_cut_loses
             "first_sample_after_link_back_ms", "recorder_caught_up_s", "recorder_rate_behind_hz")
     figures(
         recorded=len(got),
+        recorded_before_the_reference=early,
         sent_from_first_recorded=len(sent) - positions[0],
         duplicates=len(got) - len(set(got)),
         cuts=[{k: c[k] for k in keys} for c in cuts],
