@@ -2,7 +2,7 @@
 
     python _peer.py --name NAME --out FILE [--count TOPIC --qos best_effort|keep_all]
                     [--talk TOPIC --rate HZ] [--warnings] [--expect-nodes N1,N2]
-                    [--expect-subscriber TOPIC] [--expect-publisher TOPIC]
+                    [--expect-subscriber TOPIC] [--expect-publisher TOPIC] [--repair-graph]
 
 * ``--count``: every WrenchStamped of TOPIC (raw, so cheap at 1 kHz): arrival (CLOCK_MONOTONIC
   [ns], shared by every namespace of the machine) and header stamp [ns]; ``--work-us`` makes it a
@@ -12,6 +12,8 @@
 * ``--warnings``: every ``fingertip/slip_warning``: arrival (monotonic [ns]), stamp, kind, source.
 * ``--expect-*``: the graph is "whole" while every named node is visible and the topics have a
   subscriber / publisher; each change of that is logged with its monotonic time, polled every 5 ms.
+* ``--repair-graph``: runs ``fingertip_model.ros.graph.GraphRepair`` as the suite's nodes do (the
+  count of its republications goes to FILE).
 
 Progress (counts, whole) is rewritten to FILE.status every 0.1 s; everything goes to FILE at
 SIGINT/SIGTERM, then the peer exits 0.
