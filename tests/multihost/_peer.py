@@ -2,7 +2,7 @@
 
     python _peer.py --name NAME --out FILE [--count TOPIC --qos best_effort|keep_all]
                     [--talk TOPIC --rate HZ] [--warnings] [--expect-nodes N1,N2]
-                    [--expect-subscriber TOPIC] [--expect-publisher TOPIC]
+                    [--expect-subscriber TOPIC] [--expect-publisher TOPIC] [--repair-graph]
 
 * ``--count``: every WrenchStamped of TOPIC (raw, so cheap at 1 kHz): arrival (CLOCK_MONOTONIC
   [ns], shared by every namespace of the machine) and header stamp [ns]; ``--work-us`` makes it a
@@ -12,6 +12,8 @@
 * ``--warnings``: every ``fingertip/slip_warning``: arrival (monotonic [ns]), stamp, kind, source.
 * ``--expect-*``: the graph is "whole" while every named node is visible and the topics have a
   subscriber / publisher; each change of that is logged with its monotonic time, polled every 5 ms.
+* ``--repair-graph``: runs ``fingertip_model.ros.graph.GraphRepair`` as the suite's nodes do (the
+  count of its republications goes to FILE).
 
 Progress (counts, whole) is rewritten to FILE.status every 0.1 s; everything goes to FILE at
 SIGINT/SIGTERM, then the peer exits 0.
@@ -29,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from fingertip_model.ros.graph import GraphRepair
 from fingertip_model.ros.qos import EVENTS
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
@@ -59,6 +62,7 @@ def main() -> int:
     parser.add_argument("--expect-nodes", default="")
     parser.add_argument("--expect-subscriber", default="")
     parser.add_argument("--expect-publisher", default="")
+    parser.add_argument("--repair-graph", action="store_true")
     args = parser.parse_args()
 
     stop = False
@@ -71,6 +75,7 @@ def main() -> int:
     signal.signal(signal.SIGTERM, on_signal)
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = rclpy.create_node(args.name)
+    repair = GraphRepair(node) if args.repair_graph else None
     arrivals: list[int] = []
     stamps: list[int] = []
     warnings: list[dict[str, Any]] = []
@@ -139,7 +144,7 @@ def main() -> int:
                                        "whole": graph[-1][1] if graph else None}))
             os.replace(tmp, status)
     out.write_text(json.dumps({"arrivals_ns": arrivals, "stamps_ns": stamps, "warnings": warnings,
-                               "graph": graph}))
+                               "graph": graph, "republished": repair.republished if repair else None}))
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

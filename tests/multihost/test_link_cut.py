@@ -89,13 +89,6 @@ def wait_for(condition: Callable[[], bool], what: str, timeout: float = 120.0) -
         time.sleep(1.0)
 
 
-# Passed on its own branch; fails on main since the recorder rework (bag_record's own take loop
-# and MCAP writer) was merged beside it: the far recording differs from the near reference or is
-# out of order. Open in issue 18.
-_AFTER_RECORDER_REWORK = "fails since the recorder rework was merged (see the comment above); issue 18"
-
-
-@pytest.mark.skip(reason=_AFTER_RECORDER_REWORK)
 def test_the_far_recorder_gets_all_of_a_2_s_cut_and_counts_what_a_10_s_cut_loses(
     make_lab: Callable[..., Lab], figures: Callable[..., None]
 ) -> None:
@@ -123,7 +116,7 @@ def test_the_far_recorder_gets_all_of_a_2_s_cut_and_counts_what_a_10_s_cut_loses
         up, wall_up = lab.restore(), time.time_ns()
         cuts.append({"s": seconds, "cut": cut, "up": up, "wall_cut": wall_cut, "wall_up": wall_up,
                      "rss": rss_cut})
-        # Long enough for the recorder to catch up with the backlog (it writes at 1.5-3 kHz here).
+        # Long enough for the recorder to catch up with the backlog (it wrote 9-14 kHz while behind here).
         wait_peer(ref_out, "count", peer_status(ref_out)["count"] + int(500 * seconds) + 1500, reference)
     stopped = time.monotonic_ns()
     emulator.stop()
@@ -140,6 +133,11 @@ def test_the_far_recorder_gets_all_of_a_2_s_cut_and_counts_what_a_10_s_cut_loses
     got, received = bag_stamps(bag)
     graph_log = peer_result(graph_out)
 
+    # Host a's subscriber can match the driver a little later than the recorder across the link
+    # (seen: 127 ms later): what the bag holds from before the reference's first sample cannot be
+    # checked against it. Only a leading run is set aside; an older sample further on still fails.
+    early = next((i for i, stamp in enumerate(got) if stamp >= sent[0]), len(got))
+    got, received = got[early:], received[early:]
     # Order kept, nothing twice, nothing the driver did not send; and the tail arrived.
     index = {stamp: i for i, stamp in enumerate(sent)}
     assert len(index) == len(sent), "the driver's own stamps repeat"
@@ -154,6 +152,7 @@ def test_the_far_recorder_gets_all_of_a_2_s_cut_and_counts_what_a_10_s_cut_loses
             "first_sample_after_link_back_ms", "recorder_caught_up_s", "recorder_rate_behind_hz")
     figures(
         recorded=len(got),
+        recorded_before_the_reference=early,
         sent_from_first_recorded=len(sent) - positions[0],
         duplicates=len(got) - len(set(got)),
         cuts=[{k: c[k] for k in keys} for c in cuts],
