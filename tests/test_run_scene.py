@@ -58,6 +58,13 @@ class GraphWatcher:
     def during(self, start: float, end: float) -> set[str]:
         return {n for t, names in self.seen if start <= t <= end for n in names}
 
+    def appeared(self, start: float, end: float) -> set[str]:
+        """The names seen in [start, end] that this view did not hold just before start: a node
+        of the last session that this view still lists (DDS removes a participant's nodes from
+        other views late on a loaded machine) is not one this session started."""
+        before = next((names for t, names in reversed(self.seen) if t < start), frozenset())
+        return self.during(start, end) - before
+
     def close(self) -> None:
         self._stop.set()
         self._thread.join(5)
@@ -125,12 +132,12 @@ def test_every_shipped_run_file_that_can_run_here(watcher: GraphWatcher, tmp_pat
         # Each started node answered the runner by its name on its parameter service (ready_s).
         # This test's own discovery usually sees it in the session too, but can miss a short-lived
         # one (seen once: a 6 s bag_replay never reached this test's graph cache), so per session
-        # it checks what must not be there: nothing else of the suite. The runner waits for a
-        # session's nodes to leave the graph before the next starts; this test's view may lag
-        # that by its 0.1 s poll and DDS's removal.
+        # it checks what must not be there: nothing else of the suite appeared. The runner waits
+        # for a session's nodes to leave its graph before the next starts; this test's view of
+        # the graph may still hold them (seen under load: over 0.5 s into the next session).
         assert all(c["ready_s"] is not None for c in manifest["started"]), name
         start, end = manifest["wall_clock"]
-        late = watcher.during(start + 0.5, end)
+        late = watcher.appeared(start, end)
         assert not (late & (ALL_NODES - started)), (name, late & (ALL_NODES - started))
         not_started = {s["executable"] for s in manifest["not_started"]}
         if manifest["source"] == "bag":
