@@ -430,22 +430,24 @@ class SlipDetector:
         else:
             ch.run = 1
         ch.previous = value
+        if ch.run < 6 and ch.at_extreme < 8:
+            return False  # shorter than any limit below
         # The share of repeats outside the run now under test: quantised, dithered readings
         # repeat often, unquantised ones never; at least 200 pairs before it is trusted.
         others = ch.pairs - ch.run
-        share = (ch.repeats - ch.run + 1) / others if others >= 200 else math.nan
-        def runs_as_rare_as(p: float) -> int:
-            return math.ceil(math.log(p) / math.log(min(max(share, 1e-3), 0.99)))
-
-        limit = 30 if math.isnan(share) else min(max(runs_as_rare_as(1e-9), 6), 200)
-        if ch.run >= limit:
+        if others < 200:
+            stuck_limit, pinned_limit = 30, 8
+        else:
+            log_share = math.log(min(max((ch.repeats - ch.run + 1) / others, 1e-3), 0.99))
+            stuck_limit = min(max(math.ceil(math.log(1e-9) / log_share), 6), 200)
+            # Pinned at the range: a run at the extreme as unlikely as one in a million (a hold
+            # at the peak force or a plateau repeat their top reading by chance).
+            pinned_limit = max(8, math.ceil(math.log(1e-6) / log_share))
+        if ch.run >= stuck_limit:
             if not ch.saturated:
                 self._count(f"{ch.name}_stuck")
             return True
-        # Pinned at the range: as unlikely a run at the extreme, by the same measure, as one in a
-        # million (a hold at the peak force or a plateau repeat their top reading by chance).
-        pinned = 8 if math.isnan(share) else max(8, runs_as_rare_as(1e-6))
-        return ch.at_extreme >= pinned
+        return ch.at_extreme >= pinned_limit
 
     def _tangential(self, ch: _Channel, stamp: float, fx: float) -> list[DetectorWarning]:
         ch.samples += 1
@@ -459,8 +461,8 @@ class SlipDetector:
             return []
         if math.isnan(ch.ref):
             ch.ref = fx
-        if ch.saturated:
-            return []
+        if ch.saturated or self._gross:
+            return []  # nothing left to decide in this stroke
         s = self._travel(stamp)
         if math.isnan(s):
             return []
