@@ -76,6 +76,55 @@ def test_plateau_test_fires_after_the_onset_and_not_on_a_clean_ramp() -> None:
     assert 0 < test.onset_lag() < 80
 
 
+def test_plateau_test_is_not_fired_by_a_spike_nor_by_a_bend() -> None:
+    rng = np.random.default_rng(5)
+    k, sigma, v = 2.0, 5e-5, 0.002
+    spiked = PlateauTest()
+    for i in range(3000):
+        s = v * i * 1e-3
+        spike = -0.05 if i == 1500 else 0.0  # one torn reading, 1000 sigma below the line
+        assert spiked.update(s, k * s + spike + rng.normal(0, sigma)) is None, i
+    # A softening contact (the load cell as slip spreads): from 2000 on it follows the stage at
+    # 70 % of its stiffness. The shortfall grows like a ramp, so the ramp filters see it, but the
+    # force has not stopped following the stage.
+    bent = PlateauTest()
+    saw_ramp = False
+    for i in range(4000):
+        s = v * i * 1e-3
+        s0 = v * 2000 * 1e-3
+        load = k * s if s < s0 else k * s0 + 0.7 * k * (s - s0)
+        assert bent.update(s, load + rng.normal(0, sigma)) is None, i
+        saw_ramp = saw_ramp or bent.last_statistic > bent.threshold
+    assert saw_ramp and bent.last_slope_ratio > 0.5
+    # The same shortfall that flattens fires at once.
+    flat = PlateauTest()
+    fired = next(i for i in range(4000)
+                 if flat.update(v * i * 1e-3, k * min(v * i * 1e-3, v * 2.0) + rng.normal(0, sigma)))
+    assert 2000 < fired < 2060 and flat.last_slope_ratio < 0.5
+
+
+def test_a_frozen_reading_is_found_stuck_and_never_taken_for_a_plateau() -> None:
+    # Both sensors follow a drag; the load cell's reading freezes at 1.0 s (a hung converter)
+    # while the micro sensor goes on following the stage: no warning, the load cell counted stuck.
+    rng = np.random.default_rng(6)
+    det = SlipDetector(fingertip_from_mapping(TIP))
+    warnings = []
+    frozen = math.nan
+    for i in range(2500):
+        t = i * 1e-3
+        s = max(t - 0.3, 0.0) * 0.002
+        if i % 10 == 0:
+            warnings += det.stage(t, s, 0.002)
+        warnings += det.micro(t, -1.9 * s + rng.normal(0, 5e-5), 0.128)
+        load = -32.0 * s + rng.normal(0, 2e-3)
+        if t >= 1.0:
+            frozen = load if math.isnan(frozen) else frozen
+            load = frozen
+        warnings += det.load(t, load, 1.2)
+    assert warnings == []
+    assert det.counters.get("load_stuck") == 1
+
+
 def test_plateau_test_never_fires_while_the_stage_stands_still() -> None:
     rng = np.random.default_rng(2)
     test = PlateauTest()
