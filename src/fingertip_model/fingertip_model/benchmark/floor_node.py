@@ -30,8 +30,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from fingertip_model import topics  # noqa: PLC0415
     from fingertip_model.node_cdr import ContactCdr, read_point_stamped  # noqa: PLC0415
-    from fingertip_model.nodes.model_node import INPUT_QOS, _Polled  # noqa: PLC0415
+    from fingertip_model.nodes.model_node import INPUT_QOS  # noqa: PLC0415
     from fingertip_model.ros import qos  # noqa: PLC0415
+    from fingertip_model.ros.polling import Polled  # noqa: PLC0415
     from fingertip_msgs.msg import ContactSummary  # noqa: PLC0415
 
     args_in = sys.argv[1:] if argv is None else argv
@@ -44,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(args=args_in)
     node = rclpy.create_node("floor_node")
     stage = node.create_subscription(PointStamped, topics.STAGE, lambda _m: None, INPUT_QOS,
-                                     callback_group=_Polled())
+                                     callback_group=Polled())
     pub = node.create_publisher(ContactSummary, topics.CONTACT, qos.SENSOR_PUBLISHER)
     cdr = ContactCdr("model")
     publish = args.mode != "receive"

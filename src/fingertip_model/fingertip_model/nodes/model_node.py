@@ -18,9 +18,8 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -36,6 +35,7 @@ from fingertip_model.online_mu import MuTracker
 from fingertip_model.ros import qos
 from fingertip_model.ros.entry import StartupError, run_node
 from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
+from fingertip_model.ros.polling import Polled, spin_polled
 from fingertip_model.scene import Scene, SceneError, load_scene
 from fingertip_msgs.msg import ChainState, ContactSummary, SlipEvent
 
@@ -55,26 +55,6 @@ _DRAIN_MAX = 1000
 # Output messages held back in a batch at most (a wake's worth at 1 kHz): a backlog taken in one
 # wake still goes out spread over its processing, not as one burst into the writers' histories.
 _OUTBOX_MAX = 16
-
-
-class _Polled(CallbackGroup):
-    """A callback group the executor leaves alone: it does not even wait on its subscriptions.
-
-    rclpy's wait-set executor costs several hundred microseconds of CPU per wake on the project's
-    machine (a node that only echoes a 1 kHz stream used 40 % of a core), far more than a model
-    step. The inputs are therefore taken off their queues by the node itself every
-    ``input_period``, every waiting sample in one wake: on the node's own loop when it runs as its
-    process (``ModelNode.spin``), on a timer when another executor spins it.
-    """
-
-    def can_execute(self, entity: Any) -> bool:
-        return False
-
-    def beginning_execution(self, entity: Any) -> bool:
-        return False
-
-    def ending_execution(self, entity: Any) -> None:
-        return None
 
 
 def _mu_choice(value: Any) -> str | None:
@@ -218,7 +198,7 @@ class ModelNode(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self._wanted = {"contact": True, "chain": True, "micro": True, "load": True}
         self._wanted_at = -math.inf
-        self._polled = _Polled() if p["input_period"] > 0.0 else None
+        self._polled = Polled() if p["input_period"] > 0.0 else None
         self._stage_sub = None
         if p["motion"] != "scene":
             self._stage_sub = self.create_subscription(PointStamped, topics.STAGE, self._on_stage, INPUT_QOS,
@@ -352,40 +332,7 @@ class ModelNode(Node):
             return 0
         self.destroy_timer(self._input_timer)
         self._input_timer = None
-        failure: list[BaseException] = []
-
-        def serve() -> None:
-            try:
-                executor.spin()
-            except ExternalShutdownException:
-                pass
-            except BaseException as error:
-                if self.context.ok():  # not the shutdown itself: re-raised on the node's thread
-                    failure.append(error)
-
-        server = threading.Thread(target=serve, name="model_node executor", daemon=True)
-        server.start()
-        period_ns = round(period * 1e9)
-        tick = time.monotonic_ns()
-        try:
-            while self.context.ok() and server.is_alive():
-                tick += period_ns
-                delay = tick - time.monotonic_ns()
-                if delay > 0:
-                    time.sleep(delay * 1e-9)
-                elif delay < -period_ns:
-                    tick = time.monotonic_ns()  # held up: the backlog goes in this one wake
-                try:
-                    self._take_inputs()
-                except Exception:
-                    if self.context.ok():
-                        raise
-                    break  # shut down (a signal) while taking: the take's error is the shutdown
-        finally:
-            executor.shutdown()
-            server.join()
-        if failure:
-            raise failure[0]
+        spin_polled(self, executor, period, self._take_inputs, name=NODE_NAME)
         return 0
 
     def _take_inputs(self) -> None:

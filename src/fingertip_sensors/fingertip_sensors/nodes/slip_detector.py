@@ -6,6 +6,11 @@ a latched ``fingertip/slip_state`` (``diagnostic_msgs/DiagnosticStatus``: the cu
 assessment as key/values) and ``/diagnostics``. The core places every force sample on the
 stage's motion by interpolation, whatever order the topics arrive in, so the node fed by
 ``bag_replay`` raises the warnings ``fingertip-detect`` raises offline on the same bag.
+
+The inputs are taken by the node itself every ``input_period`` (``fingertip_model.ros.polling``),
+every waiting sample at once and fed to the core in stamp order, on a plain loop of its own while
+the executor serves parameters and timers in a second thread: an executor wake per message cost
+far more CPU than the core's work on it (doc/detection.md, "The node").
 """
 
 from __future__ import annotations
@@ -13,13 +18,19 @@ from __future__ import annotations
 import math
 import struct
 import sys
+import threading
+from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fingertip_model.ros.entry import StartupError, run_node
 from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
+from fingertip_model.ros.polling import Polled, spin_polled, take_waiting
 from fingertip_model.ros.qos import EVENTS, LATCHED
 from geometry_msgs.msg import PointStamped, WrenchStamped
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -33,6 +44,9 @@ from fingertip_sensors.detection.fingertip import FingertipError, load_fingertip
 _SENSOR_QOS = QoSProfile(
     depth=200, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST
 )
+# Samples taken per topic and wake at most: the whole history, so that a node held up takes its
+# backlog in one wake.
+_TAKE_MAX = 200
 
 
 def _cues(value: Any) -> str | None:
@@ -71,6 +85,16 @@ _SPECS = [
         high=60.0,
         read_only=False,
     ),
+    ParameterSpec(
+        "input_period",
+        # 1 ms: on the node benchmark, 2-10 ms cost within run-to-run noise as much CPU (the core's
+        # own work dominates) and added half their period of delay; doc/detection.md, "The node".
+        0.001,
+        "the force and stage samples are taken from their queues this often, all waiting ones at "
+        "once, in stamp order (steady clock) [s]; 0: each as it arrives, through the executor",
+        low=0.0,
+        high=0.1,
+    ),
 ]
 
 
@@ -108,54 +132,95 @@ class SlipDetectorNode(Node):
         self._pub = self.create_publisher(SlipWarning, topics.SLIP_WARNING, EVENTS)
         self._state = self.create_publisher(DiagnosticStatus, topics.SLIP_STATE, LATCHED)
         self._diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        # The inputs are taken on the node's own loop while the executor serves parameters and the
+        # timers in another thread (spin); this keeps the core and its reports apart.
+        self._lock = threading.RLock()
+        polled = Polled() if p["input_period"] > 0.0 else None
         # Raw subscriptions: the fields the core needs are read straight from the CDR bytes, which
         # costs a fraction of rclpy building a Python message per sample.
-        self.create_subscription(PointStamped, topics.STAGE, self._on_stage, _SENSOR_QOS, raw=True)
+        self._inputs: list[tuple[Any, str]] = []
+        roles = [("stage", PointStamped, topics.STAGE)]
         if p["use_micro_sensor"]:
-            self.create_subscription(
-                WrenchStamped, topics.MICRO_SENSOR, self._wrench("micro"), _SENSOR_QOS, raw=True
-            )
+            roles.append(("micro", WrenchStamped, topics.MICRO_SENSOR))
         if p["use_load_cell"]:
-            self.create_subscription(
-                WrenchStamped, topics.LOAD_CELL, self._wrench("load"), _SENSOR_QOS, raw=True
+            roles.append(("load", WrenchStamped, topics.LOAD_CELL))
+        for role, msg_type, topic in roles:
+            sub = self.create_subscription(
+                msg_type, topic, self._on_input(role), _SENSOR_QOS, raw=True, callback_group=polled
             )
+            self._inputs.append((sub, role))
         can, cannot = self.core.capabilities(micro=p["use_micro_sensor"], load=p["use_load_cell"])
         self.get_logger().info(
             f"fingertip {fingertip.name!r}; can raise: {'; '.join(can) or 'nothing'}"
             + (f"; cannot raise: {'; '.join(cannot)}" if cannot else "")
         )
         self._timer = self.create_timer(p["diagnostics_period"], self._report)
+        # Spun by an executor other than spin's loop, the node takes its inputs on this timer.
+        self._input_timer = None
+        if polled is not None:
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self._input_timer = self.create_timer(p["input_period"], self._take_inputs, clock=steady)
         p.on_change = self._changed
 
     def _changed(self, name: str, value: Any) -> None:
         if name == "diagnostics_period":
-            self._timer.cancel()
-            self._timer = self.create_timer(float(value), self._report)
+            with self._lock:
+                self._timer.cancel()
+                self._timer = self.create_timer(float(value), self._report)
 
-    @staticmethod
-    def _stamp(msg: Any) -> float:
-        return float(msg.header.stamp.sec) + float(msg.header.stamp.nanosec) * 1e-9
+    def spin(self, executor: Executor) -> int:
+        """Run the node (``run_node`` calls this): the inputs on this thread's own ``input_period``
+        loop, the executor in a second thread for parameters and the timers."""
+        period = self.params["input_period"]
+        if self._input_timer is None or period <= 0.0:
+            executor.spin()
+            return 0
+        self.destroy_timer(self._input_timer)
+        self._input_timer = None
+        spin_polled(self, executor, period, self._take_inputs, name="slip_detector")
+        return 0
 
-    def _wrench(self, role: str) -> Any:
+    def _take_inputs(self) -> None:
+        """Every waiting sample of every input, fed to the core in stamp order as offline.
+
+        The core's warnings do not depend on how the topics interleave within the lags its tests
+        cover (tens of ms); a backlog fed topic by topic could put a held-up second of one topic
+        before the others, past ``stale_after``.
+        """
+        with self._lock:
+            batch: list[tuple[float, int, str, tuple[float, ...]]] = []
+            for sub, role in self._inputs:
+                for data in take_waiting(sub, _TAKE_MAX):
+                    sample = self._sample(role, data)
+                    if sample is not None:
+                        batch.append((sample[0], len(batch), role, sample[1]))
+            if len(batch) > 1:
+                batch.sort()
+            for stamp, _seq, role, values in batch:
+                self._push(role, stamp, values)
+
+    def _sample(self, role: str, data: bytes) -> tuple[float, tuple[float, ...]] | None:
+        """A message's stamp [s] and the values the core takes for its role; None (counted) when
+        its bytes do not decode."""
+        decoded = _decode(data, 3 if role == "stage" else 6)
+        if decoded is None:
+            key = f"{role}_undecodable"
+            self.core.counters[key] = self.core.counters.get(key, 0) + 1
+            return None
+        stamp, v = decoded
+        if role == "stage":
+            return stamp, (v[0], v[2])  # x: along the drag, z: depth
+        return stamp, (v[0], v[2], v[4])  # fx, fz, ty
+
+    def _on_input(self, role: str) -> Callable[[bytes], None]:
+        """The executor's callback for one input (input_period 0)."""
+
         def callback(data: bytes) -> None:
-            decoded = _decode(data, 6)
-            if decoded is None:
-                self.core.counters[f"{role}_undecodable"] = (
-                    self.core.counters.get(f"{role}_undecodable", 0) + 1
-                )
-                return
-            stamp, (fx, _fy, fz, _tx, ty, _tz) = decoded
-            self._push(role, stamp, (fx, fz, ty))
+            sample = self._sample(role, data)
+            if sample is not None:
+                self._push(role, *sample)
 
         return callback
-
-    def _on_stage(self, data: bytes) -> None:
-        decoded = _decode(data, 3)
-        if decoded is None:
-            self.core.counters["stage_undecodable"] = self.core.counters.get("stage_undecodable", 0) + 1
-            return
-        stamp, (x, _y, z) = decoded
-        self._push("stage", stamp, (x, z))
 
     def _push(self, role: str, stamp: float, values: tuple[float, ...]) -> None:
         if role == "stage":
@@ -184,9 +249,13 @@ class SlipDetectorNode(Node):
             f"warning kind {w.kind} source {w.source} at {w.stamp:.4f} s, lead "
             f"{w.lead_time:.3f} s, evidence {w.evidence}"
         )
-        self._report()
+        self._publish_report()
 
     def _report(self) -> None:
+        with self._lock:
+            self._publish_report()
+
+    def _publish_report(self) -> None:
         assessment = self.core.assessment()
         silent = [n for n in ("micro", "load") if assessment[f"{n}_silent"]]
         bad = {k: v for k, v in self.core.counters.items() if v}

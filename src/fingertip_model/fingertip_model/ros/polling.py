@@ -1,0 +1,95 @@
+"""Inputs a node takes off its queues itself, every ``input_period``, instead of one executor wake
+per message.
+
+rclpy's wait-set executor costs several hundred microseconds of CPU per wake on the project's
+machine (a node that only echoes a 1 kHz stream used 40 % of a core), far more than the work a
+sample needs. A node therefore puts its input subscriptions in a ``Polled`` group, which the
+executor leaves alone (it does not even wait on them), and takes every waiting message raw with
+``take_waiting`` on a plain loop of its own (``spin_polled``), while the executor spins in a second
+thread for what is rare: parameters, services, timers. The node's lock keeps the two apart. The
+price is up to one ``input_period`` between a sample's arrival and its processing.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.callback_groups import CallbackGroup
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.node import Node
+from rclpy.subscription import Subscription
+
+__all__ = ["Polled", "spin_polled", "take_waiting"]
+
+
+class Polled(CallbackGroup):
+    """A callback group the executor leaves alone: it does not even wait on its subscriptions."""
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        return None
+
+
+def take_waiting(subscription: Subscription[Any], limit: int) -> list[bytes]:
+    """The serialized messages waiting on ``subscription``, oldest first, at most ``limit``."""
+    out: list[bytes] = []
+    handle = subscription.handle
+    with handle:
+        for _ in range(limit):
+            # rclpy types the take as always giving a message; it gives None on an empty queue.
+            taken: tuple[bytes, Any] | None = handle.take_message(subscription.msg_type, True)
+            if taken is None:
+                break
+            out.append(taken[0])
+    return out
+
+
+def spin_polled(
+    node: Node, executor: Executor, period: float, take: Callable[[], None], *, name: str
+) -> None:
+    """Call ``take`` every ``period`` seconds (steady clock) on this thread until the context ends,
+    with ``executor`` spinning in a thread of its own; an error in either ends both and is raised
+    here. A loop held up past a whole period does not make up the missed wakes: its next ``take``
+    finds the backlog waiting and takes it at once."""
+    failure: list[BaseException] = []
+
+    def serve() -> None:
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass
+        except BaseException as error:
+            if node.context.ok():  # not the shutdown itself: re-raised on the node's thread
+                failure.append(error)
+
+    server = threading.Thread(target=serve, name=f"{name} executor", daemon=True)
+    server.start()
+    period_ns = round(period * 1e9)
+    tick = time.monotonic_ns()
+    try:
+        while node.context.ok() and server.is_alive():
+            tick += period_ns
+            delay = tick - time.monotonic_ns()
+            if delay > 0:
+                time.sleep(delay * 1e-9)
+            elif delay < -period_ns:
+                tick = time.monotonic_ns()
+            try:
+                take()
+            except Exception:
+                if node.context.ok():
+                    raise
+                break  # shut down (a signal) while taking: the take's error is the shutdown
+    finally:
+        executor.shutdown()
+        server.join()
+    if failure:
+        raise failure[0]
