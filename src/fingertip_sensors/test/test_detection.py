@@ -291,3 +291,23 @@ def test_the_calibration_replay_matches_the_chain_stepped_live() -> None:
     # The second stroke went its own way at each mu (a test of something, not of nan = nan).
     assert math.isfinite(states[0].gross_slip) and math.isfinite(states[1].centre_zone_slip)
     assert len({st.first_loaded_slip for st in states}) == 3
+
+
+def test_a_drag_that_stops_short_of_gross_slip_and_goes_on_resumes_its_tests() -> None:
+    # The paper's drag stops at 85 % of its gross-slip travel, holds, and goes on the same way:
+    # the resumed stroke is 0.3 s long, shorter than a fresh fit needs before it can judge.
+    from fingertip_sensors.detection.trials import Trial  # noqa: PLC0415
+
+    trial = Trial(
+        "stop_then_continue",
+        {"mu": 0.11889835551182025, "duration": 3.4},
+        ((0.0, 0.0), (0.3, 0.0), (2.0, 0.0034), (2.4, 0.0034), (3.4, 0.0054)),
+        seed=40,
+    )
+    streams = simulate_trial(trial)
+    gross = [s.gross_slip for s in streams.strokes if math.isfinite(s.gross_slip)]
+    assert len(gross) == 1
+    det_warnings, det = detect_samples(_samples(streams), fingertip_from_mapping(trial.believed_fingertip()))
+    warned = [w.stamp for w in det_warnings if w.kind == KIND_GROSS_SLIP]
+    assert det.counters.get("strokes_resumed") == 1
+    assert len(warned) == 1 and 0.0 <= warned[0] - gross[0] < 0.05, (warned, gross)
