@@ -12,6 +12,7 @@ price is up to one ``input_period`` between a sample's arrival and its processin
 
 from __future__ import annotations
 
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -55,11 +56,22 @@ def take_waiting(subscription: Subscription[Any], limit: int) -> list[bytes]:
 def spin_polled(
     node: Node, executor: Executor, period: float, take: Callable[[], None], *, name: str
 ) -> None:
-    """Call ``take`` every ``period`` seconds (steady clock) on this thread until the context ends,
-    with ``executor`` spinning in a thread of its own; an error in either ends both and is raised
-    here. A loop held up past a whole period does not make up the missed wakes: its next ``take``
-    finds the backlog waiting and takes it at once."""
+    """Call ``take`` every ``period`` seconds (steady clock) on this thread until the context ends
+    or SIGINT / SIGTERM comes, with ``executor`` spinning in a thread of its own; an error in
+    either ends both and is raised here. A loop held up past a whole period does not make up the
+    missed wakes: its next ``take`` finds the backlog waiting and takes it at once.
+
+    SIGINT and SIGTERM only stop the loop here (the caller's shutdown follows once it has):
+    rclpy's own handler shuts the context down at once, from outside this thread, and a ``take``
+    or a publish in flight on this thread then met a context being torn down (the slip detector,
+    taking every millisecond, ended with SIGSEGV once in a run of the shipped sessions)."""
     failure: list[BaseException] = []
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: Any) -> None:
+        stop.set()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
 
     def serve() -> None:
         try:
@@ -75,11 +87,12 @@ def spin_polled(
     period_ns = round(period * 1e9)
     tick = time.monotonic_ns()
     try:
-        while node.context.ok() and server.is_alive():
+        while not stop.is_set() and node.context.ok() and server.is_alive():
             tick += period_ns
             delay = tick - time.monotonic_ns()
             if delay > 0:
-                time.sleep(delay * 1e-9)
+                if stop.wait(delay * 1e-9):
+                    break
             elif delay < -period_ns:
                 tick = time.monotonic_ns()
             try:
@@ -91,5 +104,7 @@ def spin_polled(
     finally:
         executor.shutdown()
         server.join()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if failure:
         raise failure[0]
