@@ -35,7 +35,7 @@ from fingertip_model.online_mu import MuTracker
 from fingertip_model.ros import qos
 from fingertip_model.ros.entry import StartupError, run_node
 from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
-from fingertip_model.ros.polling import Polled, spin_polled
+from fingertip_model.ros.polling import Polled, spin_inputs, take_waiting
 from fingertip_model.scene import Scene, SceneError, load_scene
 from fingertip_msgs.msg import ChainState, ContactSummary, SlipEvent
 
@@ -326,14 +326,9 @@ class ModelNode(Node):
         more than the model's own work per wake here (the package README's cost section), so the
         executor only wakes for what is rare.
         """
-        period = self.params["input_period"]
-        if self._input_timer is None or period <= 0.0:
-            executor.spin()
-            return 0
-        self.destroy_timer(self._input_timer)
-        self._input_timer = None
-        spin_polled(self, executor, period, self._take_inputs, name=NODE_NAME)
-        return 0
+        timer, self._input_timer = self._input_timer, None
+        return spin_inputs(self, executor, timer, self.params["input_period"], self._take_inputs,
+                           name=NODE_NAME)
 
     def _take_inputs(self) -> None:
         """Every waiting load-cell, then stage sample, taken raw (input_period > 0)."""
@@ -360,27 +355,19 @@ class ModelNode(Node):
     def _take_batch(self) -> None:
         load, stage = self._load_sub, self._stage_sub
         if load is not None:
-            with load.handle:
-                for _ in range(_DRAIN_MAX):
-                    taken = load.handle.take_message(WrenchStamped, True)
-                    if taken is None:
-                        break
-                    wrench = read_wrench_stamped(taken[0])
-                    if wrench is None:
-                        self._on_load(deserialize_message(taken[0], WrenchStamped))
-                    else:
-                        self.tracker.add_load(wrench[0] * 1e-9, wrench[1][0], wrench[1][2])
+            for data in take_waiting(load, _DRAIN_MAX):
+                wrench = read_wrench_stamped(data)
+                if wrench is None:
+                    self._on_load(deserialize_message(data, WrenchStamped))
+                else:
+                    self.tracker.add_load(wrench[0] * 1e-9, wrench[1][0], wrench[1][2])
         if stage is not None:
-            with stage.handle:
-                for _ in range(_DRAIN_MAX):
-                    taken = stage.handle.take_message(PointStamped, True)
-                    if taken is None:
-                        break
-                    point = read_point_stamped(taken[0])
-                    if point is None:
-                        self._on_stage(deserialize_message(taken[0], PointStamped))
-                    else:
-                        self._stage_sample(point[0], point[1], point[3])
+            for data in take_waiting(stage, _DRAIN_MAX):
+                point = read_point_stamped(data)
+                if point is None:
+                    self._on_stage(deserialize_message(data, PointStamped))
+                else:
+                    self._stage_sample(point[0], point[1], point[3])
 
     def _stage_sample(self, stamp_ns: int, s: float, depth: float) -> None:
         if not self._stage_seen:

@@ -22,8 +22,9 @@ from rclpy.callback_groups import CallbackGroup
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.subscription import Subscription
+from rclpy.timer import Timer
 
-__all__ = ["Polled", "spin_polled", "take_waiting"]
+__all__ = ["Polled", "spin_inputs", "spin_polled", "take_waiting"]
 
 
 class Polled(CallbackGroup):
@@ -108,3 +109,18 @@ def spin_polled(
             signal.signal(sig, handler)
     if failure:
         raise failure[0]
+
+
+def spin_inputs(
+    node: Node, executor: Executor, input_timer: Timer | None, period: float, take: Callable[[], None],
+    *, name: str
+) -> int:
+    """A polled node's ``spin``: its inputs on ``spin_polled``'s loop, the ``input_timer`` that
+    takes them when another executor spins the node destroyed; the executor alone where the node
+    takes each message as it arrives (no timer, or a period of 0). Returns the exit status."""
+    if input_timer is None or period <= 0.0:
+        executor.spin()
+        return 0
+    node.destroy_timer(input_timer)
+    spin_polled(node, executor, period, take, name=name)
+    return 0

@@ -25,7 +25,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fingertip_model.ros.entry import StartupError, run_node
 from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
-from fingertip_model.ros.polling import Polled, spin_polled, take_waiting
+from fingertip_model.ros.polling import Polled, spin_inputs, take_waiting
 from fingertip_model.ros.qos import EVENTS, LATCHED
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.clock import Clock
@@ -171,14 +171,9 @@ class SlipDetectorNode(Node):
     def spin(self, executor: Executor) -> int:
         """Run the node (``run_node`` calls this): the inputs on this thread's own ``input_period``
         loop, the executor in a second thread for parameters and the timers."""
-        period = self.params["input_period"]
-        if self._input_timer is None or period <= 0.0:
-            executor.spin()
-            return 0
-        self.destroy_timer(self._input_timer)
-        self._input_timer = None
-        spin_polled(self, executor, period, self._take_inputs, name="slip_detector")
-        return 0
+        timer, self._input_timer = self._input_timer, None
+        return spin_inputs(self, executor, timer, self.params["input_period"], self._take_inputs,
+                           name="slip_detector")
 
     def _take_inputs(self) -> None:
         """Every waiting sample of every input, fed to the core in stamp order as offline.
