@@ -49,13 +49,15 @@ def test_a_websocket_client_receives_decoded_messages_while_a_bag_plays(tmp_path
             {
                 "session": "live",
                 "fingertip": "paper",
-                # The longest bundled bag (8 s): a client that connects late on a loaded machine still
-                # subscribes while it plays.
-                "source": {"kind": "bag", "bag": str(ROOT / "bags/paper"), "rate": 1.0},
+                # The paper bag (3 s) at a quarter speed plays 12 s: a client that connects and
+                # subscribes seconds late on a loaded machine still gets its 200 messages (at 1x the
+                # whole bag was over before such a client subscribed, and it got none).
+                "source": {"kind": "bag", "bag": str(ROOT / "bags/paper"), "rate": 0.25},
                 "outputs": {"detector": True, "live_view": {"host": "127.0.0.1", "port": port}},
             }
         )
     )
+    started = time.monotonic()
     runner = subprocess.Popen(
         [str(RUN), str(run_file), "--out", str(tmp_path / "out")],
         stdout=subprocess.PIPE,
@@ -76,6 +78,7 @@ def test_a_websocket_client_receives_decoded_messages_while_a_bag_plays(tmp_path
         client.send_text(
             json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": channel["id"]}]})
         )
+        subscribed_after = time.monotonic() - started
         store = get_typestore(Stores.EMPTY)
         store.register(get_types_from_msg(str(channel["schema"]), "geometry_msgs/msg/WrenchStamped"))
         decoded = []
@@ -98,7 +101,11 @@ def test_a_websocket_client_receives_decoded_messages_while_a_bag_plays(tmp_path
         if runner.poll() is None:
             runner.terminate()
             runner.wait(30)
-    assert len(decoded) >= 200, f"{len(decoded)} messages decoded ({closed or 'open'}); runner:\n{out}"
+    log = tmp_path / "out/live/logs/live_view.log"
+    assert len(decoded) >= 200, (
+        f"{len(decoded)} messages decoded ({closed or 'open'}; subscribed {subscribed_after:.1f} s after the "
+        f"runner started); runner:\n{out}\nlive_view:\n{log.read_text() if log.exists() else '(no log)'}"
+    )
     for msg in decoded:
         # The bag's own values: its clock (t = 0 at 1700000000 s), friction negative, y unmeasured.
         assert 1_700_000_000 <= msg.header.stamp.sec <= 1_700_000_008

@@ -63,6 +63,13 @@ from fingertip_sensors.bags.typestore import interface_dirs, make_typestore, reg
 from fingertip_sensors.nodes._bag_qos import to_rclpy
 
 _CLOCK_MODES = ("off", "per_message", "rate")
+# Discovery is two one-way handshakes: a publisher counts a subscription once it has the reader's
+# announcement, but the reader takes samples only once it has the writer's and its first
+# heartbeat; what the writer sent before that a volatile reader may never get (the race of
+# ros2/rmw_cyclonedds#367 and eProsima/Fast-DDS#532). So playback waits this long after the last
+# subscriber was seen, for the other half: a probe waiting for every message of a 0.3 s bag at 4x
+# once got fewer without it, on a loaded machine.
+_MATCH_SETTLE_S = 0.5
 
 _SPECS = [
     ParameterSpec("bag", "", "path of the rosbag2 directory or .mcap/.db3 file to play [-]"),
@@ -309,6 +316,7 @@ class BagReplayNode(Node):
         deadline = time.monotonic() + self.params["wait_for_subscribers"]
         while self.params["wait_for_subscribers"] > 0 and not self._stop.is_set():
             if all(pub.get_subscription_count() > 0 for pub in self._pubs.values()):
+                self._stop.wait(_MATCH_SETTLE_S)
                 break
             if time.monotonic() > deadline:
                 self.get_logger().warning("not every output topic has a subscriber; playing anyway")
