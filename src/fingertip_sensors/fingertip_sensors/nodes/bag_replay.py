@@ -84,7 +84,7 @@ _SPECS = [
     ParameterSpec("playback_until_sec", -1.0, "stop after the message stamped at this time [s since "
                   "the epoch]; negative: no such end", low=-1.0, high=math.inf),
     ParameterSpec("playback_until_nsec", -1, "as playback_until_sec, in ns since the epoch; "
-                  "negative: no such end", low=-1, high=math.inf),
+                  "negative: no such end [-]", low=-1, high=math.inf),
     ParameterSpec("loop", False, "start again at start_offset after each pass, until stopped [-]"),
     ParameterSpec("max_passes", 0, "with loop, stop after this many passes [-], >= 0; 0: until stopped",
                   low=0, high=math.inf),

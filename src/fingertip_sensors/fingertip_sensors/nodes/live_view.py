@@ -30,11 +30,11 @@ _SPECS = [
     ParameterSpec(
         "host",
         "127.0.0.1",
-        "Address the WebSocket server binds (loopback: only this machine)",
+        "Address the WebSocket server binds (loopback: only this machine) [-]",
         check=lambda v: None if v else "an address",
     ),
-    ParameterSpec("port", 8765, "TCP port of the WebSocket server", low=1, high=65535),
-    ParameterSpec("topics", [topics.absolute(t) for t in LIVE_VIEW_TOPICS], "Topics forwarded"),
+    ParameterSpec("port", 8765, "TCP port of the WebSocket server [-]", low=1, high=65535),
+    ParameterSpec("topics", [topics.absolute(t) for t in LIVE_VIEW_TOPICS], "Topics forwarded [-]"),
     ParameterSpec(
         "discovery_period",
         0.2,

@@ -85,28 +85,32 @@ def _non_empty(value: Any) -> str | None:
 
 def _specs(profile: SensorProfile) -> list[ParameterSpec]:
     return [
-        ParameterSpec("transport", "serial", "Byte link to the sensor", choices=("serial", "udp")),
-        ParameterSpec("port", profile.port, "Serial device path (transport serial)", check=_non_empty),
+        ParameterSpec("transport", "serial", "Byte link to the sensor [-]", choices=("serial", "udp")),
+        ParameterSpec("port", profile.port, "Serial device path (transport serial) [-]", check=_non_empty),
         ParameterSpec("baud_rate", profile.baud_rate, "Serial line rate [Bd] (8N1)", low=50, high=12_000_000),
         ParameterSpec(
-            "udp_host", "127.0.0.1", "Local address to receive on (transport udp)", check=_non_empty
+            "udp_host", "127.0.0.1", "Local address to receive on (transport udp) [-]", check=_non_empty
         ),
-        ParameterSpec("udp_port", 47000, "Local UDP port to receive on (transport udp)", low=1, high=65535),
-        ParameterSpec("codec", profile.codec, "Frame protocol on the link (see README)", choices=CODEC_NAMES),
+        ParameterSpec(
+            "udp_port", 47000, "Local UDP port to receive on (transport udp) [-]", low=1, high=65535
+        ),
+        ParameterSpec(
+            "codec", profile.codec, "Frame protocol on the link (see README) [-]", choices=CODEC_NAMES
+        ),
         ParameterSpec(
             "calibration_file",
             shipped_calibration(profile.calibration),
-            "Calibration YAML: counts to SI (format in README)",
+            "Calibration YAML: counts to SI (format in README) [-]",
             check=_non_empty,
         ),
         ParameterSpec(
-            "frame_id", profile.frame_id, "frame_id of the published wrench", False, check=_non_empty
+            "frame_id", profile.frame_id, "frame_id of the published wrench [-]", False, check=_non_empty
         ),
         ParameterSpec("sample_rate", profile.sample_rate, "Device sample rate [Hz]", low=1.0, high=100_000.0),
         ParameterSpec(
             "time_source",
             "device_counter",
-            "Stamp from the device's sample counter anchored to the ROS clock, or the host receive time",
+            "Stamp from the device's sample counter anchored to the ROS clock, or the host receive time [-]",
             choices=("device_counter", "host_receive"),
         ),
         ParameterSpec("read_timeout", 0.05, "Longest blocking read [s]", low=0.001, high=1.0),
@@ -116,7 +120,7 @@ def _specs(profile: SensorProfile) -> list[ParameterSpec]:
         ParameterSpec("reconnect_backoff_initial", 0.1, "First reconnect delay [s]", low=0.001, high=10.0),
         ParameterSpec("reconnect_backoff_max", 2.0, "Longest reconnect delay [s]", low=0.01, high=60.0),
         ParameterSpec("tare_samples", 100, "Samples averaged by ~/tare [1]", False, low=1, high=100_000),
-        ParameterSpec("tare_on_start", False, "Tare once the first samples arrive"),
+        ParameterSpec("tare_on_start", False, "Tare once the first samples arrive [-]"),
         ParameterSpec("diagnostics_period", 1.0, "Period of /diagnostics reports [s]", low=0.1, high=60.0),
         ParameterSpec(
             "history_depth",

@@ -30,35 +30,35 @@ def _non_empty(value: Any) -> str | None:
 
 def _specs() -> list[ParameterSpec]:
     return [
-        ParameterSpec("sensor", "pd3", "Which sensor to emulate", choices=tuple(_SENSORS)),
+        ParameterSpec("sensor", "pd3", "Which sensor to emulate [-]", choices=tuple(_SENSORS)),
         ParameterSpec(
-            "codec", "", "Frame protocol; empty: the sensor's shipped one", choices=("", *CODEC_NAMES)
+            "codec", "", "Frame protocol; empty: the sensor's shipped one [-]", choices=("", *CODEC_NAMES)
         ),
-        ParameterSpec("calibration_file", "", "Calibration YAML; empty: the sensor's shipped one"),
-        ParameterSpec("link", "pty", "Where frames go", choices=("pty", "udp")),
-        ParameterSpec("link_path", "/tmp/fingertip_sensor", "Symlink to the pty's device (link pty)"),
-        ParameterSpec("udp_host", "127.0.0.1", "Destination address (link udp)"),
-        ParameterSpec("udp_port", 47000, "Destination port (link udp)", low=1, high=65535),
+        ParameterSpec("calibration_file", "", "Calibration YAML; empty: the sensor's shipped one [-]"),
+        ParameterSpec("link", "pty", "Where frames go [-]", choices=("pty", "udp")),
+        ParameterSpec("link_path", "/tmp/fingertip_sensor", "Symlink to the pty's device (link pty) [-]"),
+        ParameterSpec("udp_host", "127.0.0.1", "Destination address (link udp) [-]"),
+        ParameterSpec("udp_port", 47000, "Destination port (link udp) [-]", low=1, high=65535),
         ParameterSpec("sample_rate", 1000.0, "Frames per second [Hz]", low=1.0, high=20_000.0),
         ParameterSpec(
             "source",
             "waveform",
-            "What is measured: the analytic waveform, fingertip_model's simulation, or a bag",
+            "What is measured: the analytic waveform, fingertip_model's simulation, or a bag [-]",
             choices=("waveform", "model", "bag"),
         ),
         ParameterSpec(
-            "model_scene", "paper", "fingertip_model scene: a shipped name or a YAML path (source model)"
+            "model_scene", "paper", "fingertip_model scene: a shipped name or a YAML path (source model) [-]"
         ),
-        ParameterSpec("model_solver", "event", "fingertip_model solver (source model)", check=_non_empty),
-        ParameterSpec("bag_path", "", "rosbag2 bag to replay values from (source bag)"),
-        ParameterSpec("bag_topic", "", "WrenchStamped topic in the bag (source bag)"),
+        ParameterSpec("model_solver", "event", "fingertip_model solver (source model) [-]", check=_non_empty),
+        ParameterSpec("bag_path", "", "rosbag2 bag to replay values from (source bag) [-]"),
+        ParameterSpec("bag_topic", "", "WrenchStamped topic in the bag (source bag) [-]"),
         ParameterSpec("celsius", 25.0, "Sensor temperature reported [degC]", low=-40.0, high=125.0),
         ParameterSpec("noise_counts", 0.0, "Gaussian noise std dev [A/D counts]", False, low=0.0, high=1e6),
         ParameterSpec("drop_byte_probability", 0.0, "Chance per frame of losing a byte [1]", False, 0.0, 1.0),
         ParameterSpec("corrupt_probability", 0.0, "Chance per frame of a changed byte [1]", False, 0.0, 1.0),
-        ParameterSpec("seed", 0, "Random seed of the fault knobs", low=0, high=2**31 - 1),
-        ParameterSpec("plugged", True, "False unplugs the device (the pty disappears)", False),
-        ParameterSpec("silent", False, "True: plugged but sending nothing", False),
+        ParameterSpec("seed", 0, "Random seed of the fault knobs [-]", low=0, high=2**31 - 1),
+        ParameterSpec("plugged", True, "False unplugs the device (the pty disappears) [-]", False),
+        ParameterSpec("silent", False, "True: plugged but sending nothing [-]", False),
     ]
 
 

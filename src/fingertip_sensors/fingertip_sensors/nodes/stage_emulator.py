@@ -26,15 +26,20 @@ _SPECS = [
     ParameterSpec(
         "scene",
         "paper",
-        "fingertip_model scene whose drag is played: a shipped name or a YAML path",
+        "fingertip_model scene whose drag is played: a shipped name or a YAML path [-]",
         check=lambda v: None if v else "a scene name or path",
     ),
     ParameterSpec("rate", 100.0, "Stage samples per second [Hz]", low=1.0, high=10_000.0),
-    ParameterSpec("loop", True, "Start the drag again after the scene's duration, as the emulators do"),
     ParameterSpec(
-        "running", True, "False: publish nothing until set true (the drag then starts at 0)", read_only=False
+        "loop", True, "Start the drag again after the scene's duration, as the emulators do [-]"
     ),
-    ParameterSpec("frame_id", "stage", "header.frame_id"),
+    ParameterSpec(
+        "running",
+        True,
+        "False: publish nothing until set true (the drag then starts at 0) [-]",
+        read_only=False,
+    ),
+    ParameterSpec("frame_id", "stage", "header.frame_id [-]"),
 ]
 
 
