@@ -348,6 +348,10 @@ class Lab:
         """Frames the emulated wire forwarded and dropped, per direction."""
         return self._wire_command({"stats": True})
 
+    def wire_cpu_s(self) -> float | None:
+        """CPU time the emulated wire has used so far [s] (None for a bridge)."""
+        return cpu_seconds(self._emu.pid) if self._emu is not None else None
+
     def _wire_command(self, command: dict[str, Any]) -> dict[str, Any]:
         if self._emu is None or self._emu.stdin is None or self._emu.stdout is None:
             raise RuntimeError("only the emulated wire takes impairments; this lab's is a bridge")
@@ -414,6 +418,12 @@ def stamp_ns(cdr: bytes) -> int:
     """header.stamp of a serialised stamped message (it follows the 4-byte CDR encapsulation)."""
     sec, nsec = struct.unpack_from("<iI", cdr, 4)
     return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def cpu_seconds(pid: int) -> float:
+    """CPU time (user + system) process ``pid`` has used so far [s]."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return round((int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK"), 2)
 
 
 def rss_kib(process: Process) -> int:

@@ -1,17 +1,25 @@
 """The multi-host tests' observer: one rclpy node in a lab namespace that logs what it sees.
 
-    python _peer.py --name NAME --out FILE [--count TOPIC --qos best_effort|keep_all]
+    python _peer.py --name NAME --out FILE [--count TOPIC --qos best_effort|keep_all [--poll S]]
                     [--talk TOPIC --rate HZ] [--warnings] [--expect-nodes N1,N2]
-                    [--expect-subscriber TOPIC] [--expect-publisher TOPIC] [--repair-graph]
+                    [--expect-subscriber TOPIC] [--expect-publisher TOPIC] [--graph-period S]
+                    [--repair-graph]
 
 * ``--count``: every WrenchStamped of TOPIC (raw, so cheap at 1 kHz): arrival (CLOCK_MONOTONIC
   [ns], shared by every namespace of the machine) and header stamp [ns]; ``--work-us`` makes it a
-  slow consumer that spends that long on each.
+  slow consumer that spends that long on each. With ``--poll S`` the peer takes the waiting
+  messages itself every S seconds instead of one executor wake per message (which cost this
+  machine a fifth of a core per 1 kHz stream, as much as the slip detector it measures), and
+  each one's arrival is the time DDS received it and ``sources_ns`` the time its writer sent it
+  (the rmw's message info, both CLOCK_REALTIME, logged as CLOCK_MONOTONIC), exact however late
+  the peer takes it.
 * ``--talk``: publishes a WrenchStamped on TOPIC at HZ (reliable, keep last 100), stamped with
   the wall clock.
-* ``--warnings``: every ``fingertip/slip_warning``: arrival (monotonic [ns]), stamp, kind, source.
+* ``--warnings``: every ``fingertip/slip_warning``: arrival (monotonic [ns]: when DDS received it,
+  from the rmw's message info), stamp, kind, source.
 * ``--expect-*``: the graph is "whole" while every named node is visible and the topics have a
-  subscriber / publisher; each change of that is logged with its monotonic time, polled every 5 ms.
+  subscriber / publisher; each change of that is logged with its monotonic time, polled every
+  ``--graph-period`` (5 ms).
 * ``--repair-graph``: runs ``fingertip_model.ros.graph.GraphRepair`` as the suite's nodes do (the
   count of its republications goes to FILE).
 
@@ -32,6 +40,7 @@ from typing import Any
 
 import rclpy
 from fingertip_model.ros.graph import GraphRepair
+from fingertip_model.ros.polling import Polled
 from fingertip_model.ros.qos import EVENTS
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
@@ -56,6 +65,8 @@ def main() -> int:
     parser.add_argument("--count")
     parser.add_argument("--qos", default="best_effort", choices=sorted(QOS))
     parser.add_argument("--work-us", type=float, default=0.0)
+    parser.add_argument("--poll", type=float, default=0.0)
+    parser.add_argument("--graph-period", type=float, default=0.005)
     parser.add_argument("--talk")
     parser.add_argument("--rate", type=float, default=100.0)
     parser.add_argument("--warnings", action="store_true")
@@ -78,6 +89,10 @@ def main() -> int:
     repair = GraphRepair(node) if args.repair_graph else None
     arrivals: list[int] = []
     stamps: list[int] = []
+    sources: list[int] = []
+    # The rmw's message info is CLOCK_REALTIME; the logs are CLOCK_MONOTONIC, which every namespace
+    # and the test share. The offset does not move over a test's minute (no clock is stepped here).
+    realtime_to_monotonic = time.monotonic_ns() - time.time_ns()
     warnings: list[dict[str, Any]] = []
     graph: list[tuple[int, bool, str]] = []
     unpack = struct.Struct("<iI").unpack_from
@@ -91,10 +106,25 @@ def main() -> int:
             if work_s:
                 time.sleep(work_s)  # a slow consumer
 
-        node.create_subscription(WrenchStamped, args.count, on_wrench, QOS[args.qos], raw=True)
+        if args.poll > 0:
+            polled = node.create_subscription(WrenchStamped, args.count, on_wrench, QOS[args.qos], raw=True,
+                                              callback_group=Polled())
+
+            def take_counted() -> None:
+                with polled.handle:
+                    while (taken := polled.handle.take_message(polled.msg_type, True)) is not None:
+                        data, info = taken
+                        arrivals.append(info["received_timestamp"] + realtime_to_monotonic)
+                        sources.append(info["source_timestamp"] + realtime_to_monotonic)
+                        sec, nsec = unpack(data, 4)
+                        stamps.append(sec * 1_000_000_000 + nsec)
+
+            node.create_timer(args.poll, take_counted)
+        else:
+            node.create_subscription(WrenchStamped, args.count, on_wrench, QOS[args.qos], raw=True)
     if args.warnings:
-        def on_warning(msg: SlipWarning) -> None:
-            warnings.append({"arrival_ns": time.monotonic_ns(),
+        def on_warning(msg: SlipWarning, info: Any) -> None:
+            warnings.append({"arrival_ns": info["received_timestamp"] + realtime_to_monotonic,
                              "stamp_ns": msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
                              "kind": int(msg.kind), "source": int(msg.source)})
 
@@ -130,10 +160,10 @@ def main() -> int:
     status = out.with_name(out.name + ".status")
     next_graph = next_status = time.monotonic()
     while not stop:
-        executor.spin_once(timeout_sec=0.005)
+        executor.spin_once(timeout_sec=min(args.graph_period, 0.02) if watch else 0.02)
         now = time.monotonic()
         if watch and now >= next_graph:
-            next_graph = now + 0.005
+            next_graph = now + args.graph_period
             lack = missing()
             if not graph or graph[-1][2] != lack:
                 graph.append((time.monotonic_ns(), not lack, lack))
@@ -143,7 +173,10 @@ def main() -> int:
             tmp.write_text(json.dumps({"count": len(arrivals), "warnings": len(warnings),
                                        "whole": graph[-1][1] if graph else None}))
             os.replace(tmp, status)
-    out.write_text(json.dumps({"arrivals_ns": arrivals, "stamps_ns": stamps, "warnings": warnings,
+    if args.count and args.poll > 0:
+        take_counted()  # what came since the last tick
+    out.write_text(json.dumps({"arrivals_ns": arrivals, "stamps_ns": stamps, "sources_ns": sources,
+                               "warnings": warnings,
                                "graph": graph, "republished": repair.republished if repair else None}))
     node.destroy_node()
     rclpy.try_shutdown()

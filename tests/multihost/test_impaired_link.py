@@ -9,13 +9,21 @@ the warnings are heard on both hosts.
 Asserted, on either link: the recorder on the far side has every replayed message, byte for byte
 and in order, and the warnings heard back on host a are exactly those heard on host b; on the
 order-keeping link the detector raises gross-slip warnings. Measured: how long after its evidence
-sample was published each warning arrived, on host b and back on host a; how many load-cell
+sample was published each warning arrived, on host b and back on host a, and how much of that
+the link took (that sample's trip to host b) and the detector (the rest); how many load-cell
 samples a sensor-data (best-effort) subscriber on host b got; how the live warnings compare with
-``fingertip-detect`` on the same bag."""
+``fingertip-detect`` on the same bag; the CPU each process used.
+
+The times come from DDS's own message info (when each sample was sent, when each was received),
+so the observers take their samples in batches every 20 ms and still time each one exactly: with
+one executor wake per sample, the two 1 kHz observers used about as much CPU as the detector they
+measured, on a machine of two cores that the detector shares with everything else."""
 
 from __future__ import annotations
 
+import bisect
 import json
+import math
 import statistics
 import struct
 import subprocess
@@ -25,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from _netlab import EXE, ROOT, Lab, comparison, peer_result, peer_status, stamp_ns, unavailable
+from _netlab import EXE, ROOT, Lab, comparison, cpu_seconds, peer_result, peer_status, stamp_ns, unavailable
 from fingertip_sensors.bags.qos import rosbags_qos
 from fingertip_sensors.bags.reader import BagError, open_bag
 from fingertip_sensors.bags.writer import McapBagWriter
@@ -41,6 +49,7 @@ TRIALS = ["paper", "mu_high", "speed_4mms", "depth_1p5mm"]
 TIP = {"name": "paper (believed)", "radius": "10 mm", "dr": "1 mm", "dr0": "1 mm", "l0": "1 mm",
        "youngs_modulus": "0.2032 MPa", "density": "1100 kg/m^3"}
 LOSS, DELAY_S, JITTER_S = 0.05, 0.020, 0.010
+POLL_S = "0.02"  # the observers' take period
 
 
 def compose(out: Path, trials: list[str], gap_ns: int = 1_000_000_000) -> None:
@@ -87,17 +96,31 @@ def wait_for(condition: Callable[[], bool], what: str, timeout: float = 120.0,
         time.sleep(period)
 
 
-def latencies(warnings: list[dict[str, Any]], reference: dict[str, Any]) -> list[float]:
-    """For each warning, arrival minus when its evidence sample was published on host a [ms].
+def sent_at(log: dict[str, Any], kind: str = "sources_ns") -> Callable[[int], int | None]:
+    """For a stamp [ns], when the load-cell sample of the nearest stamp that ``log`` (a polled
+    ``_peer.py --count``) holds was sent (``sources_ns``) or received there (``arrivals_ns``),
+    moved by the difference of the stamps (the replay publishes on the bag's schedule); None where
+    the log holds none within 5 ms."""
+    rows = sorted(zip(log["stamps_ns"], log[kind], strict=True))
+    stamps = [r[0] for r in rows]
 
-    The replay publishes on the bag's schedule; host a's own subscriber of the newest sample sees
-    a load-cell sample a little after it was published, never before, so the least
-    (arrival - stamp) over the second around a warning is when samples of that stamp went out."""
-    pairs = list(zip(reference["stamps_ns"], reference["arrivals_ns"], strict=True))
+    def at(stamp: int) -> int | None:
+        i = bisect.bisect_left(stamps, stamp)
+        near = [j for j in (i - 1, i) if 0 <= j < len(rows)]
+        if not near:
+            return None
+        j = min(near, key=lambda k: abs(stamps[k] - stamp))
+        return None if abs(stamps[j] - stamp) > 5 * MS else rows[j][1] + stamp - stamps[j]
+
+    return at
+
+
+def latencies(warnings: list[dict[str, Any]], sent: Callable[[int], int | None]) -> list[float]:
+    """For each warning, its arrival minus when its evidence sample was published on host a [ms]."""
     out = []
     for w in warnings:
-        near = [t - s for s, t in pairs if abs(s - w["stamp_ns"]) < 500 * MS]
-        out.append(round((w["arrival_ns"] - (w["stamp_ns"] + min(near))) / MS, 1))
+        t = sent(w["stamp_ns"])
+        out.append(round((w["arrival_ns"] - t) / MS, 1) if t is not None else math.nan)
     return out
 
 
@@ -138,11 +161,12 @@ def test_over_a_lossy_slow_link_nothing_reliable_is_lost_and_the_warnings_come_b
     near = lab.peer("b", "near", near_out, "--warnings")
     # What a sensor-data (best-effort) subscriber on host b gets; a peer of its own, so that the
     # warnings' peer is never busy with samples when a warning arrives.
-    sensor_data = lab.peer("b", "sensor_data", data_out, "--count", SENSORS[1])
+    sensor_data = lab.peer("b", "sensor_data", data_out, "--count", SENSORS[1], "--poll", POLL_S)
+    # Its graph is only waited on before the replay: looked at every 0.2 s, not every 5 ms.
     far = lab.peer("a", "far", far_out, "--warnings", "--expect-nodes", "slip_detector,bag_record,near",
-                   "--expect-subscriber", SENSORS[1])
-    # When samples go out on host a: the newest, taken whenever this peer gets the CPU.
-    reference = lab.peer("a", "reference", ref_out, "--count", SENSORS[1], "--qos", "latest")
+                   "--expect-subscriber", SENSORS[1], "--graph-period", "0.2")
+    # When samples go out on host a: the writer's send time of each, from DDS's message info.
+    reference = lab.peer("a", "reference", ref_out, "--count", SENSORS[1], "--poll", POLL_S)
     wait_for(lambda: peer_status(far_out).get("whole") is True, "host a to see host b's nodes", 90.0, 0.1)
     # wait_for_subscribers is met by the detector alone; the recorder subscribes only once it has
     # seen the replay's publishers, across the slow link: the delay gives it time to.
@@ -159,6 +183,8 @@ def test_over_a_lossy_slow_link_nothing_reliable_is_lost_and_the_warnings_come_b
              "host a to hear every warning host b heard", 30.0, 0.2)
     time.sleep(1.0)
     wire = lab.wire_stats()
+    cpu = {p.name: cpu_seconds(p.popen.pid) for p in lab.processes if p.running()}
+    cpu["wire"] = lab.wire_cpu_s()
     for process in (recorder, near, far, reference, sensor_data, detector):
         assert process.stop() == 0, process.text()
     recorded = by_topic(record)
@@ -172,11 +198,24 @@ def test_over_a_lossy_slow_link_nothing_reliable_is_lost_and_the_warnings_come_b
     offline_keys = [(round(e["stamp"] * 1e9), e["kind"], e["source"]) for e in expected]
     matched = sum(1 for s, k, src in live if any(k == ok and src == osrc and abs(s - os) < 50 * MS
                                                    for os, ok, osrc in offline_keys))
-    lat_b, lat_a = latencies(heard_b, ref), latencies(heard_a, ref)
+    sent = sent_at(ref)
+    lat_b, lat_a = latencies(heard_b, sent), latencies(heard_a, sent)
+    # The link's part of each: the trip of the evidence's load-cell sample (or of the nearest one
+    # that got through) from host a to host b's best-effort subscriber.
+    data = peer_result(data_out)
+    arrived_b = sent_at(data, "arrivals_ns")
+    sent_b = sent_at(data)
+    link_b = []
+    for w in heard_b:
+        got, out = arrived_b(w["stamp_ns"]), sent_b(w["stamp_ns"])
+        link_b.append(round((got - out) / MS, 1) if got is not None and out is not None else math.nan)
+    trips = sorted((a - s_) / MS for a, s_ in zip(data["arrivals_ns"], data["sources_ns"], strict=True))
     figures(
         loss=LOSS * impaired, delay_ms=DELAY_S * 1e3 * impaired, jitter_ms=JITTER_S * 1e3 * impaired,
         reorder=reorder,
-        best_effort_load_cell_samples_on_b=len(peer_result(data_out)["stamps_ns"]),
+        best_effort_load_cell_samples_on_b=len(data["stamps_ns"]),
+        link_trip_a_to_b_ms_median_p99_max=[round(trips[len(trips) // 2], 1),
+                                            round(trips[int(0.99 * len(trips))], 1), round(trips[-1], 1)],
         bag_s=round((stamp_ns(source[SENSORS[1]][-1]) - stamp_ns(source[SENSORS[1]][0])) / 1e9, 1),
         replayed={t: published[t] for t in SENSORS},
         recorded={t: len(recorded.get(t, [])) for t in [*SENSORS, WARNINGS]},
@@ -184,6 +223,9 @@ def test_over_a_lossy_slow_link_nothing_reliable_is_lost_and_the_warnings_come_b
         warnings_on_b=len(heard_b), warnings_on_a=len(heard_a), offline_warnings=len(expected),
         live_matching_offline_within_50ms=matched,
         latency_on_b_ms=lat_b, latency_back_on_a_ms=lat_a,
+        latency_on_b_link_part_ms=link_b,
+        latency_on_b_detector_part_ms=[round(x - y, 1) for x, y in zip(lat_b, link_b, strict=True)],
+        cpu_s=cpu,
         latency_on_b_ms_median=statistics.median(lat_b) if lat_b else None,
         latency_back_on_a_ms_median=statistics.median(lat_a) if lat_a else None,
     )
