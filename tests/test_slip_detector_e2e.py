@@ -135,6 +135,15 @@ def test_replayed_bag_gives_the_offline_warnings(listener: Listener, tmp_path: P
     # The bag's true gross slip is at bag time 2.000 s (bags/README.md).
     assert 1_700_000_002.0 <= _stamp(gross) < 1_700_000_002.05
     assert "can raise: GROSS_SLIP" in out
+    last = {kv.key: kv.value for kv in listener.states[-1].values}
+    # Every warning went out (none withheld as late), and the node says how late the latest was
+    # after its evidence arrived.
+    assert "warnings_withheld_late" not in last, out
+    assert 0.0 <= float(last["warning_delay_max_ms"]) <= 500.0
+    # The replay has ended: the inputs stopped together, which only the wall clock shows.
+    assert {k: last[k] for k in ("micro_silent", "load_silent", "stage_silent")} == dict.fromkeys(
+        ("micro_silent", "load_silent", "stage_silent"), "1"
+    ), last
 
 
 def test_a_detector_without_a_fingertip_file_refuses_to_start(tmp_path: Path) -> None:

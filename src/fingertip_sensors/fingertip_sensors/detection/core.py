@@ -25,7 +25,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -120,8 +120,18 @@ class _Channel:
 class SlipDetector:
     """See the module docstring. ``fingertip`` is what the user believes; never mu."""
 
-    def __init__(self, fingertip: Fingertip, config: DetectorConfig | None = None) -> None:
+    def __init__(
+        self,
+        fingertip: Fingertip,
+        config: DetectorConfig | None = None,
+        on_warning: Callable[[DetectorWarning], None] | None = None,
+    ) -> None:
+        """``on_warning``, if given, is called with each warning the moment it is raised, before
+        the rest of the call that raised it: at a first gross slip that rest is the model's
+        calibration (10-40 ms of CPU), which a live node must not make the warning wait for. The
+        warnings are returned as well, the same and in the same order."""
         self.config = cfg = config or DetectorConfig()
+        self.on_warning = on_warning
         self.fingertip = fingertip
         self._micro = _Channel("micro", PlateauTest(cfg.threshold))
         # The load cell's total softens a little as slip spreads and its bias drifts more than
@@ -660,7 +670,10 @@ class SlipDetector:
             return []
         self._emitted.add(key)
         lead = 0.0 if kind == KIND_GROSS_SLIP else self._lead
-        return [DetectorWarning(stamp, kind, source, lead, confidence, evidence)]
+        warning = DetectorWarning(stamp, kind, source, lead, confidence, evidence)
+        if self.on_warning is not None:
+            self.on_warning(warning)
+        return [warning]
 
     # -- assessment -----------------------------------------------------------------------
     def assessment(self) -> dict[str, float]:

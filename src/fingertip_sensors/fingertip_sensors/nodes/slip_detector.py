@@ -10,22 +10,26 @@ stage's motion by interpolation, whatever order the topics arrive in, so the nod
 The inputs are taken by the node itself every ``input_period`` (``fingertip_model.ros.polling``),
 every waiting sample at once and fed to the core in stamp order, on a plain loop of its own while
 the executor serves parameters and timers in a second thread: an executor wake per message cost
-far more CPU than the core's work on it (doc/detection.md, "The node").
+far more CPU than the core's work on it (doc/detection.md, "The node"). A warning is published from
+inside the core's call, as soon as it is raised.
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 import struct
 import sys
 import threading
+import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fingertip_model.ros.entry import StartupError, run_node
 from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
-from fingertip_model.ros.polling import Polled, spin_inputs, take_waiting
+from fingertip_model.ros.polling import Polled, spin_inputs
 from fingertip_model.ros.qos import EVENTS, LATCHED
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.clock import Clock
@@ -34,6 +38,7 @@ from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import MessageInfo, Subscription
 
 from fingertip_model import topics
 from fingertip_msgs.msg import SlipWarning
@@ -47,6 +52,8 @@ _SENSOR_QOS = QoSProfile(
 # Samples taken per topic and wake at most: the whole history, so that a node held up takes its
 # backlog in one wake.
 _TAKE_MAX = 200
+# Force samples whose arrival is remembered, to time the warnings they raise: a second of both.
+_ARRIVALS_KEPT = 2000
 
 
 def _cues(value: Any) -> str | None:
@@ -73,7 +80,20 @@ _SPECS = [
     ParameterSpec("threshold", 5.5, "plateau test threshold [standard deviations]", low=2.0, high=50.0),
     ParameterSpec("min_speed", 5e-5, "the stage counts as moving above this speed [m/s]", low=1e-7, high=1.0),
     ParameterSpec(
-        "stale_after", 0.25, "a sensor this far behind the newest stamp is silent [s]", low=0.001, high=60.0
+        "stale_after",
+        0.25,
+        "a sensor this far behind the newest stamp, or from which nothing has arrived for this "
+        "long (wall clock), is silent [s]",
+        low=0.001,
+        high=60.0,
+    ),
+    ParameterSpec(
+        "max_delay",
+        0.5,
+        "a warning is not sent when its evidence sample arrived longer ago than this (the node "
+        "fell behind its input): it is counted (warnings_withheld_late) and logged [s]",
+        low=0.001,
+        high=60.0,
     ),
     ParameterSpec("use_micro_sensor", True, "subscribe to the micro sensor [-]"),
     ParameterSpec("use_load_cell", True, "subscribe to the load cell [-]"),
@@ -96,6 +116,22 @@ _SPECS = [
         high=0.1,
     ),
 ]
+
+
+def _take_received(subscription: Subscription[Any], limit: int) -> list[tuple[bytes, int]]:
+    """The serialized messages waiting on ``subscription``, oldest first, at most ``limit``, each
+    with the time DDS received it (the rmw's message info, CLOCK_REALTIME [ns]). As
+    ``fingertip_model.ros.polling.take_waiting``, which drops that time."""
+    out: list[tuple[bytes, int]] = []
+    handle = subscription.handle
+    with handle:
+        for _ in range(limit):
+            # rclpy types the take as always giving a message; it gives None on an empty queue.
+            taken: tuple[bytes, MessageInfo] | None = handle.take_message(subscription.msg_type, True)
+            if taken is None:
+                break
+            out.append((taken[0], taken[1]["received_timestamp"]))
+    return out
 
 
 def _decode(data: bytes, doubles: int) -> tuple[float, tuple[float, ...]] | None:
@@ -129,9 +165,21 @@ class SlipDetectorNode(Node):
             raise StartupError(str(error)) from error
         self.core = SlipDetector(fingertip, config)
         self._warnings = 0
+        self._max_delay_ns = round(p["max_delay"] * 1e9)
+        self._stale_ns = round(p["stale_after"] * 1e9)
+        # When DDS received each recent force sample (stamp order), and the newest of each input
+        # [ns, CLOCK_REALTIME]: how late a warning is, and whether an input has stopped.
+        self._arrivals: deque[tuple[float, int]] = deque(maxlen=_ARRIVALS_KEPT)
+        self._received: dict[str, int] = {}
+        self._withheld = 0
+        self._delays_ns: list[int] = []
         self._pub = self.create_publisher(SlipWarning, topics.SLIP_WARNING, EVENTS)
         self._state = self.create_publisher(DiagnosticStatus, topics.SLIP_STATE, LATCHED)
         self._diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        # Each warning goes out the moment the core raises it, not once the call that raised it
+        # returns: a first gross slip's warning would otherwise wait for the model's calibration
+        # that follows it (10-40 ms of CPU, several times that on a loaded machine).
+        self.core.on_warning = self._publish
         # The inputs are taken on the node's own loop while the executor serves parameters and the
         # timers in another thread (spin); this keeps the core and its reports apart.
         self._lock = threading.RLock()
@@ -183,16 +231,22 @@ class SlipDetectorNode(Node):
         before the others, past ``stale_after``.
         """
         with self._lock:
-            batch: list[tuple[float, int, str, tuple[float, ...]]] = []
+            batch: list[tuple[float, int, str, tuple[float, ...], int]] = []
             for sub, role in self._inputs:
-                for data in take_waiting(sub, _TAKE_MAX):
+                for data, received in _take_received(sub, _TAKE_MAX):
                     sample = self._sample(role, data)
                     if sample is not None:
-                        batch.append((sample[0], len(batch), role, sample[1]))
+                        batch.append((sample[0], len(batch), role, sample[1], received))
             if len(batch) > 1:
                 batch.sort()
-            for stamp, _seq, role, values in batch:
+            for stamp, _seq, role, values, received in batch:
+                self._arrived(role, stamp, received)
                 self._push(role, stamp, values)
+
+    def _arrived(self, role: str, stamp: float, received: int) -> None:
+        self._received[role] = max(received, self._received.get(role, 0))
+        if role != "stage":
+            self._arrivals.append((stamp, received))
 
     def _sample(self, role: str, data: bytes) -> tuple[float, tuple[float, ...]] | None:
         """A message's stamp [s] and the values the core takes for its role; None (counted) when
@@ -207,27 +261,46 @@ class SlipDetectorNode(Node):
             return stamp, (v[0], v[2])  # x: along the drag, z: depth
         return stamp, (v[0], v[2], v[4])  # fx, fz, ty
 
-    def _on_input(self, role: str) -> Callable[[bytes], None]:
+    def _on_input(self, role: str) -> Callable[[bytes, MessageInfo], None]:
         """The executor's callback for one input (input_period 0)."""
 
-        def callback(data: bytes) -> None:
+        def callback(data: bytes, info: MessageInfo) -> None:
             sample = self._sample(role, data)
             if sample is not None:
+                self._arrived(role, sample[0], info["received_timestamp"])
                 self._push(role, *sample)
 
         return callback
 
     def _push(self, role: str, stamp: float, values: tuple[float, ...]) -> None:
+        """One sample into the core; its warnings are published by ``core.on_warning``."""
         if role == "stage":
-            out = self.core.stage(stamp, *values)
+            self.core.stage(stamp, *values)
         elif role == "micro":
-            out = self.core.micro(stamp, *values)
+            self.core.micro(stamp, *values)
         else:
-            out = self.core.load(stamp, *values)
-        for warning in out:
-            self._publish(warning)
+            self.core.load(stamp, *values)
+
+    def _evidence_delay_ns(self, w: DetectorWarning) -> int | None:
+        """How long ago the warning's evidence sample (the force sample of its stamp, else the
+        newest before it) arrived [ns]; None when no arrival that old is remembered."""
+        arrivals = self._arrivals
+        i = bisect.bisect_right(arrivals, (w.stamp, math.inf)) - 1
+        if i < 0:
+            return None
+        return time.time_ns() - arrivals[i][1]
 
     def _publish(self, w: DetectorWarning) -> None:
+        delay = self._evidence_delay_ns(w)
+        if delay is not None and delay > self._max_delay_ns:
+            # The controller must not act on a warning about data this old: the node fell behind.
+            self._withheld += 1
+            self.get_logger().warning(
+                f"warning kind {w.kind} source {w.source} at {w.stamp:.4f} s withheld: its evidence "
+                f"arrived {delay * 1e-6:.0f} ms ago (max_delay {self._max_delay_ns * 1e-6:.0f} ms)"
+            )
+            self._publish_report()
+            return
         msg = SlipWarning()
         sec = math.floor(w.stamp)
         msg.header.stamp.sec = int(sec)
@@ -240,6 +313,8 @@ class SlipDetectorNode(Node):
         msg.evidence_values = [float(v) for v in w.evidence.values()]
         self._pub.publish(msg)
         self._warnings += 1
+        if delay is not None:
+            self._delays_ns.append(delay)
         self.get_logger().info(
             f"warning kind {w.kind} source {w.source} at {w.stamp:.4f} s, lead "
             f"{w.lead_time:.3f} s, evidence {w.evidence}"
@@ -252,7 +327,14 @@ class SlipDetectorNode(Node):
 
     def _publish_report(self) -> None:
         assessment = self.core.assessment()
-        silent = [n for n in ("micro", "load") if assessment[f"{n}_silent"]]
+        # The core judges silence on the data's own clock (a sensor behind the others); an input
+        # that stopped with the rest (a cut link) shows only on the wall clock.
+        now = time.time_ns()
+        for role in (r for _, r in self._inputs):
+            quiet = now - self._received.get(role, 0) > self._stale_ns
+            key = f"{role}_silent"
+            assessment[key] = float(bool(assessment.get(key, 0.0)) or quiet)
+        silent = [n for n in ("micro", "load", "stage") if assessment.get(f"{n}_silent")]
         bad = {k: v for k, v in self.core.counters.items() if v}
         level = DiagnosticStatus.OK
         message = "ok"
@@ -264,6 +346,13 @@ class SlipDetectorNode(Node):
         values = [KeyValue(key=k, value=f"{v:.6g}") for k, v in assessment.items()]
         values += [KeyValue(key=k, value=str(v)) for k, v in bad.items()]
         values.append(KeyValue(key="warnings", value=str(self._warnings)))
+        if self._withheld:
+            level = DiagnosticStatus.WARN
+            values.append(KeyValue(key="warnings_withheld_late", value=str(self._withheld)))
+        if self._delays_ns:
+            # From the evidence sample's arrival to the warning's publication.
+            values.append(KeyValue(key="warning_delay_last_ms", value=f"{self._delays_ns[-1] * 1e-6:.3g}"))
+            values.append(KeyValue(key="warning_delay_max_ms", value=f"{max(self._delays_ns) * 1e-6:.3g}"))
         status = DiagnosticStatus(
             level=level, name="slip_detector", message=message, hardware_id="fingertip", values=values
         )
