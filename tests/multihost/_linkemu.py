@@ -10,7 +10,13 @@ takes one JSON command per line on stdin and answers one JSON line on stdout:
   With R true the draws are independent, so frames overtake each other as with netem's default;
   with R false a frame never leaves before the one ahead of it (netem with a rate or a pfifo
   child: the delay varies, the order is kept). The answer is the new setting.
-* ``{"stats": true}``: frames forwarded and dropped per direction.
+* ``{"stats": true}``: frames forwarded and dropped per direction, and how late this process sent
+  them after they were due (``late_ms_max``, ``late_over_5ms``): its own lateness, which a real
+  wire does not have.
+
+The wire stands for hardware, which takes no CPU from the hosts; on a machine whose cores the
+hosts' processes share with it, it asks for a nice of -10 (where it may), so that the link's
+delay stays the one set rather than this process's wait for a core.
 
 It stops at the end of stdin. Pure standard library (AF_PACKET raw sockets), so it needs no
 kernel module beyond what veth and packet sockets need.
@@ -21,9 +27,11 @@ from __future__ import annotations
 import contextlib
 import heapq
 import json
+import os
 import random
 import select
 import socket
+import struct
 import sys
 import time
 
@@ -31,6 +39,9 @@ ETH_P_ALL = 0x0003
 PACKET_OUTGOING = 4
 SOL_PACKET = 263
 PACKET_IGNORE_OUTGOING = 23
+# Linux's SO_TIMESTAMPNS (also the control message's type); Python's socket module lacks it.
+SO_TIMESTAMPNS = 35
+TIMESPEC = struct.Struct("@qq")
 
 
 def bind(interface: str) -> socket.socket:
@@ -41,6 +52,10 @@ def bind(interface: str) -> socket.socket:
         sock.setsockopt(SOL_PACKET, PACKET_IGNORE_OUTGOING, 1)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
+    # The kernel's receive time of each frame: a frame's delay runs from when it reached the wire,
+    # not from when this process, waiting for a core, got round to reading it.
+    with contextlib.suppress(OSError):
+        sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
     sock.setblocking(False)
     return sock
 
@@ -69,13 +84,19 @@ def main(argv: list[str]) -> int:
     sockets = [bind(argv[0]), bind(argv[1])]
     other = {sockets[0].fileno(): sockets[1], sockets[1].fileno(): sockets[0]}
     direction = {sockets[0].fileno(): "a_to_b", sockets[1].fileno(): "b_to_a"}
-    stats = {d: {"forwarded": 0, "dropped": 0, "send_errors": 0} for d in direction.values()}
+    with contextlib.suppress(OSError):  # not root: the default priority
+        os.nice(-10)
+    stats: dict[str, dict[str, float]] = {
+        d: {"forwarded": 0, "dropped": 0, "send_errors": 0, "late_ms_max": 0.0, "late_over_5ms": 0}
+        for d in direction.values()
+    }
     loss, delay, jitter, reorder = 0.0, 0.0, 0.0, True
     last_due = {way: 0.0 for way in direction.values()}
     rng = random.Random(1)
     pending: list[tuple[float, int, socket.socket, bytes, str]] = []
     order = 0
     stdin = sys.stdin.fileno()
+    realtime_to_monotonic = time.monotonic() - time.time()
     print("ready", flush=True)
     while True:
         now = time.monotonic()
@@ -98,12 +119,17 @@ def main(argv: list[str]) -> int:
                 continue
             key = ready.fileno()
             out, way = other[key], direction[key]
-            arrived = time.monotonic()
+            read_at = time.monotonic()
             while True:
                 try:
-                    frame, address = ready.recvfrom(1 << 18)
+                    frame, ancillary, _, address = ready.recvmsg(1 << 18, 64)
                 except BlockingIOError:
                     break
+                arrived = read_at
+                for level, kind, value in ancillary:
+                    if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(value) >= TIMESPEC.size:
+                        sec, nsec = TIMESPEC.unpack_from(value)
+                        arrived = min(read_at, sec + nsec * 1e-9 + realtime_to_monotonic)
                 if address[2] == PACKET_OUTGOING:
                     continue
                 if loss and rng.random() < loss:
@@ -116,7 +142,11 @@ def main(argv: list[str]) -> int:
                 heapq.heappush(pending, (due, order, out, without_udp_checksum(frame), way))
         now = time.monotonic()
         while pending and pending[0][0] <= now:
-            _, _, out, frame, way = heapq.heappop(pending)
+            due, _, out, frame, way = heapq.heappop(pending)
+            late = (now - due) * 1e3
+            if late > 5.0:
+                stats[way]["late_over_5ms"] += 1
+            stats[way]["late_ms_max"] = round(max(stats[way]["late_ms_max"], late), 1)
             try:
                 out.send(frame)
                 stats[way]["forwarded"] += 1
