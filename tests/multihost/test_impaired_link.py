@@ -24,6 +24,7 @@ from __future__ import annotations
 import bisect
 import json
 import math
+import re
 import statistics
 import struct
 import subprocess
@@ -209,6 +210,10 @@ def test_over_a_lossy_slow_link_nothing_reliable_is_lost_and_the_warnings_come_b
     for w in heard_b:
         got, out = arrived_b(w["stamp_ns"]), sent_b(w["stamp_ns"])
         link_b.append(round((got - out) / MS, 1) if got is not None and out is not None else math.nan)
+    # The detector's own part, as it logs it: from its evidence sample's arrival in its reader to
+    # the publish (the rest of the detector's part is the trip through host b's network stack
+    # and DDS's receive thread, and the warning's trip to the listener).
+    own = [float(x) for x in re.findall(r"sent ([0-9.]+) ms after its evidence arrived", detector.text())]
     trips = sorted((a - s_) / MS for a, s_ in zip(data["arrivals_ns"], data["sources_ns"], strict=True))
     figures(
         loss=LOSS * impaired, delay_ms=DELAY_S * 1e3 * impaired, jitter_ms=JITTER_S * 1e3 * impaired,
@@ -225,6 +230,7 @@ def test_over_a_lossy_slow_link_nothing_reliable_is_lost_and_the_warnings_come_b
         latency_on_b_ms=lat_b, latency_back_on_a_ms=lat_a,
         latency_on_b_link_part_ms=link_b,
         latency_on_b_detector_part_ms=[round(x - y, 1) for x, y in zip(lat_b, link_b, strict=True)],
+        detector_own_ms=own,
         cpu_s=cpu,
         latency_on_b_ms_median=statistics.median(lat_b) if lat_b else None,
         latency_back_on_a_ms_median=statistics.median(lat_a) if lat_a else None,

@@ -315,9 +315,10 @@ class SlipDetectorNode(Node):
         self._warnings += 1
         if delay is not None:
             self._delays_ns.append(delay)
+        after = f"{delay * 1e-6:.1f} ms" if delay is not None else "unknown"
         self.get_logger().info(
             f"warning kind {w.kind} source {w.source} at {w.stamp:.4f} s, lead "
-            f"{w.lead_time:.3f} s, evidence {w.evidence}"
+            f"{w.lead_time:.3f} s, sent {after} after its evidence arrived, evidence {w.evidence}"
         )
         self._publish_report()
 
