@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import threading
 import time
@@ -144,6 +145,57 @@ def test_replayed_bag_gives_the_offline_warnings(listener: Listener, tmp_path: P
     assert {k: last[k] for k in ("micro_silent", "load_silent", "stage_silent")} == dict.fromkeys(
         ("micro_silent", "load_silent", "stage_silent"), "1"
     ), last
+
+
+def test_no_warning_is_sent_later_than_max_delay_after_its_evidence_arrived(
+    listener: Listener, tmp_path: Path
+) -> None:
+    # 1 ms: below the wait for the stage sample that covers a force sample (up to 10 ms on this
+    # bag, by its timing), so some warnings cannot go out in time; which ones depends on the
+    # machine, the rule does not: a warning is sent within max_delay of its evidence or not at all.
+    tip = tmp_path / "tip.yaml"
+    tip.write_text("".join(f"{k}: {v}\n" for k, v in TIP.items()))
+    detector = subprocess.Popen(
+        [str(LIB / "slip_detector"), "--ros-args", "-p", f"fingertip:={tip}", "-p", "max_delay:=0.001"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=dict(os.environ),
+    )
+    try:
+        replay = subprocess.run(
+            [
+                str(LIB / "bag_replay"),
+                "--ros-args",
+                "-p",
+                f"bag:={ROOT / 'bags/paper'}",
+                "-p",
+                "wait_for_subscribers:=20.0",
+                "-p",
+                "topics:=[/fingertip/micro_sensor/wrench,"
+                "/fingertip/load_cell/wrench,/fingertip/stage/position]",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+            env=dict(os.environ),
+        )
+        assert replay.returncode == 0, replay.stderr
+        time.sleep(1.5)
+    finally:
+        detector.terminate()
+        out, _ = detector.communicate(timeout=20)
+    sent = [float(x) for x in re.findall(r"sent ([0-9.]+) ms after its evidence arrived", out)]
+    withheld = re.findall(r"withheld: its evidence arrived ([0-9]+) ms ago", out)
+    # bags/paper raises one warning, its gross slip (offline and live, the test above): sent in
+    # time, or withheld and counted. Its evidence waits for its stage sample (9 ms in a run here), so it is
+    # withheld unless the replay, held up, publishes the two together.
+    assert len(sent) == len(listener.warnings), out
+    assert all(d <= 1.0 for d in sent), out
+    assert len(sent) + len(withheld) == 1, out
+    last = {kv.key: kv.value for kv in listener.states[-1].values}
+    assert last.get("warnings_withheld_late", "0") == str(len(withheld)), last
 
 
 def test_a_detector_without_a_fingertip_file_refuses_to_start(tmp_path: Path) -> None:
