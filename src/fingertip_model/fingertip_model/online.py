@@ -109,11 +109,14 @@ STICK_MU: Final = 1e3
 # A new mu re-derives the chain only when it differs by more than this (relative): an estimate
 # that moves in its fourth digit would otherwise rebuild the chain at every load-cell block.
 MU_TOLERANCE: Final = 0.005
-# Steps per call of the look-ahead copy between its checks for gross slip: the first call takes
-# this many, each next one twice as many up to _LOOKAHEAD_CHUNK_MAX (few calls for a long horizon,
-# few steps past a near gross slip).
-_LOOKAHEAD_CHUNK: Final = 16
-_LOOKAHEAD_CHUNK_MAX: Final = 128
+# The look-ahead copy checks for gross slip after its first call of this many steps (past the
+# step where the last look-ahead found it, when it found one) and takes the rest of the horizon in
+# one more call: a call costs about as much as 80 steps of the paper chain (its arrays and
+# dispatch), so two calls and some steps past a near gross slip cost less than a doubling
+# schedule's six calls over a whole horizon. Where the calls end changes no number: a step's time
+# is t0 + k dt however the steps are split.
+_LOOKAHEAD_FIRST: Final = 64
+_LOOKAHEAD_MARGIN: Final = 16
 # Up to this many steps per sample are taken with step(), more with one advance() call.
 _STEP_CALLS: Final = 3
 # The longest run (model time, s) that is replayed when mu becomes known; a longer one carries
@@ -270,6 +273,7 @@ class OnlineModel:
         self._dt = self.config.dt
         self._dt_ns = self.config.dt_ns
         self._max_gap_ns = round(self.config.max_gap * 1e9)
+        self._max_fine = max(self._max_gap_ns // self._dt_ns, 1)
         self._clear()
 
     # -- set-up and reset -------------------------------------------------------------------
@@ -286,6 +290,8 @@ class OnlineModel:
         self._chain: Chain | None = None
         self._chain_depth = 0.0
         self._centre = 0
+        self._centre_stiffness = 0.0  # of the centre end [N/m]
+        self._centre_normal = 0.0  # its normal force [N]
         self._n_loaded = 0
         self._total_normal = 0.0
         self._stepper: OnlineStepper | None = None
@@ -413,13 +419,15 @@ class OnlineModel:
             return FeedOutcome(True, "resync")
         self._jumps = 0
         self.stats.accepted += 1
-        self._remember(stamp_ns, s, depth)
+        if self._history is not None:
+            self._remember(stamp_ns, s, depth)
         steps, bridged = self._advance_to(stamp_ns, s, span)
         self._last_ns, self._last_s = stamp_ns, s
-        self._apply_depth(depth)
+        if depth != self._chain_depth or self._chain is None:
+            self._apply_depth(depth)
         self._last_depth = depth
-        events = self._bookkeep()
-        return FeedOutcome(True, "advanced", steps=steps, bridged=bridged, events=events)
+        events = self._bookkeep() if self._dirty else ()
+        return FeedOutcome(True, "advanced", "", steps, bridged, events)
 
     def _remember(self, stamp_ns: int, s: float, depth: float) -> None:
         history = self._history
@@ -472,10 +480,17 @@ class OnlineModel:
             return 0, False
 
         solves = stepper.solves
-        segment = (slope, t_prev, p_prev, p_new if end_on_sample else None, j_end)
         bridged = False
-        max_fine = max(self._max_gap_ns // dt_ns, 1)
-        factor = -(-n_steps // max_fine)
+        if n_steps == 1 and end_on_sample:
+            # The common sample (a stage on the grid, one step per sample): what the loop below
+            # does for it, without its set-up.
+            stepper.step(p_new, slope)
+            if stepper.solves - solves != 1:
+                self._dirty = True
+            self.stats.steps += 1
+            return 1, False
+        segment = (slope, t_prev, p_prev, p_new if end_on_sample else None, j_end)
+        factor = -(-n_steps // self._max_fine)
         if stamp_ns - self._last_ns > self._max_gap_ns and factor > 1:
             # A long gap: the straight line across it in at most max_fine coarse steps.
             bridged = True
@@ -549,6 +564,8 @@ class OnlineModel:
         self._lookahead = None
         self._loaded = np.asarray(chain.normal_force > 0.0, dtype=np.bool_)
         self._centre = chain.centre
+        self._centre_stiffness = float(chain.bending_stiffness[chain.centre])
+        self._centre_normal = float(chain.normal_force[chain.centre])
         self._n_loaded = int(np.count_nonzero(self._loaded))
         self._total_normal = float(np.sum(chain.normal_force))
         self._dirty = True
@@ -741,10 +758,13 @@ class OnlineModel:
         s0 = stepper.base_position
         total = max(math.ceil(cfg.prediction_horizon / cfg.prediction_dt - 1e-9), 1)
         done = 0
-        chunk = _LOOKAHEAD_CHUNK
+        chunk = _LOOKAHEAD_FIRST
+        last = self._predicted
+        if math.isfinite(last) and last > now:
+            chunk = math.ceil((last - now) / cfg.prediction_dt) + _LOOKAHEAD_MARGIN
         while done < total:
             count = min(chunk, total - done)
-            chunk = min(2 * chunk, _LOOKAHEAD_CHUNK_MAX)
+            chunk = total
             offsets = (done + 1 + np.arange(count)) * cfg.prediction_dt
             ahead.advance(s0 + v * offsets, np.full(count, v), record_every=count)
             done += count
@@ -762,16 +782,14 @@ class OnlineModel:
         if stepper is None or chain is None:
             return ContactValues(self.stamp_ns, 0.0, 0.0, 0.0, math.nan, 0, 0, True, 0.0, 0.0, False,
                                  math.nan)
-        total = float(stepper.friction.sum())
+        # One per sample: the values read in place and the fields given in order.
+        total, base, x_centre = stepper.contact_values(self._centre)
         n_loaded, n_stuck = self._n_loaded, self._n_stuck
-        c = self._centre
-        shear = float(chain.bending_stiffness[c] * (stepper.base_position - stepper.position[c]))
         return ContactValues(
-            stamp_ns=self.stamp_ns, total_friction=total, total_normal_force=self._total_normal,
-            friction_moment=chain.height * total, stick_ratio=n_stuck / n_loaded if n_loaded else math.nan,
-            count_stuck=n_stuck, count_slipping=n_loaded - n_stuck, centre_stuck=self._centre_stuck,
-            centre_shear=shear, centre_normal=float(chain.normal_force[c]), gross_slip=self._gross,
-            time_to_gross_slip=self.time_to_gross_slip())
+            self.stamp_ns, total, self._total_normal, chain.height * total,
+            n_stuck / n_loaded if n_loaded else math.nan, n_stuck, n_loaded - n_stuck, self._centre_stuck,
+            self._centre_stiffness * (base - x_centre), self._centre_normal, self._gross,
+            self.time_to_gross_slip())
 
     def profile(self) -> ChainProfile:
         """The ChainState values now (empty arrays without contact)."""

@@ -264,6 +264,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="instead of the node, a bare rclpy node with the node's traffic and no model "
                              "(benchmark/floor_node.py), on an executor timer, on its own loop, and "
                              "receiving only")
+    parser.add_argument("--node-command", default=None,
+                        help="run this command line instead of the installed model_node (e.g. another "
+                             "version of it, for a before/after comparison); it gets the node's arguments")
     args = parser.parse_args(argv)
     if os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST":
         print("model_node_bench: set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (. scripts/env.sh)",
@@ -300,7 +303,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, best_effort in runs:
         result = run_case(known[name], seconds=args.seconds, warmup=args.warmup,
                           prediction_rate=args.prediction_rate, chain_rate=args.chain_rate, rate=args.rate,
-                          best_effort=best_effort)
+                          best_effort=best_effort,
+                          command=args.node_command.split() if args.node_command else None)
         d = result["diagnostics"]
         steps = max(round(1.0 / (args.rate * 1e-3)), 1)
         print(f"{result['case']}: n = {result['cantilevers']}, stage {args.rate:g} Hz, "

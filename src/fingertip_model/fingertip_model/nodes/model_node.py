@@ -30,7 +30,7 @@ from std_srvs.srv import Trigger
 
 from fingertip_model import topics
 from fingertip_model.node_cdr import ChainCdr, ContactCdr, WrenchCdr, read_point_stamped, read_wrench_stamped
-from fingertip_model.online import MU_TOLERANCE, FeedOutcome, OnlineConfig, OnlineModel
+from fingertip_model.online import MU_TOLERANCE, FeedOutcome, OnlineConfig, OnlineModel, SlipEventRecord
 from fingertip_model.online_mu import MuTracker
 from fingertip_model.ros import qos
 from fingertip_model.ros.entry import StartupError, run_node
@@ -55,6 +55,7 @@ _DRAIN_MAX = 1000
 # Output messages held back in a batch at most (a wake's worth at 1 kHz): a backlog taken in one
 # wake still goes out spread over its processing, not as one burst into the writers' histories.
 _OUTBOX_MAX = 16
+_STICK, _SLIP = ChainState.STATE_STICK, ChainState.STATE_SLIP
 
 
 def _mu_choice(value: Any) -> str | None:
@@ -198,6 +199,10 @@ class ModelNode(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self._wanted = {"contact": True, "chain": True, "micro": True, "load": True}
         self._wanted_at = -math.inf
+        # What the samples of one wake read, looked up once per wake (_begin_samples).
+        self._mu_auto = False
+        self._want_contact = self._want_wrench = True
+        self._prediction_rate = self._chain_rate = 0.0
         self._polled = Polled() if p["input_period"] > 0.0 else None
         self._stage_sub = None
         if p["motion"] != "scene":
@@ -315,6 +320,14 @@ class ModelNode(Node):
         self.tracker.add_load(stamp.sec + stamp.nanosec * 1e-9, msg.wrench.force.x, msg.wrench.force.z)
 
     def _on_stage(self, msg: PointStamped) -> None:
+        """A stage sample as the executor delivers it (input_period 0)."""
+        with self._lock:
+            t0 = time.perf_counter()
+            self._begin_samples()
+            self._stage_msg(msg)
+            self._busy_s += time.perf_counter() - t0
+
+    def _stage_msg(self, msg: PointStamped) -> None:
         stamp = msg.header.stamp
         self._stage_sample(stamp.sec * 1_000_000_000 + stamp.nanosec, msg.point.x, msg.point.z)
 
@@ -336,21 +349,21 @@ class ModelNode(Node):
             self._take_waiting()
 
     def _take_waiting(self) -> None:
+        t0 = time.perf_counter()
         self._batching = True
         try:
             self._take_batch()
         finally:
             self._batching = False
             self._flush()
+            self._busy_s += time.perf_counter() - t0
 
     def _flush(self) -> None:
         if not self._outbox:
             return
-        t0 = time.perf_counter()
         outbox, self._outbox = self._outbox, []
         for pub, data in outbox:
             pub.publish(data)
-        self._busy_s += time.perf_counter() - t0
 
     def _take_batch(self) -> None:
         load, stage = self._load_sub, self._stage_sub
@@ -362,12 +375,27 @@ class ModelNode(Node):
                 else:
                     self.tracker.add_load(wrench[0] * 1e-9, wrench[1][0], wrench[1][2])
         if stage is not None:
-            for data in take_waiting(stage, _DRAIN_MAX):
-                point = read_point_stamped(data)
-                if point is None:
-                    self._on_stage(deserialize_message(data, PointStamped))
-                else:
-                    self._stage_sample(point[0], point[1], point[3])
+            taken = take_waiting(stage, _DRAIN_MAX)
+            if taken:
+                self._begin_samples()
+                sample = self._stage_sample
+                for data in taken:
+                    point = read_point_stamped(data)
+                    if point is None:
+                        self._stage_msg(deserialize_message(data, PointStamped))
+                    else:
+                        sample(point[0], point[1], point[3])
+
+    def _begin_samples(self) -> None:
+        """Look up what the samples about to be processed read: the subscribers (refreshed every
+        0.2 s) and the rates and mu mode, which change only in callbacks that hold the lock."""
+        self._refresh_wanted()
+        wanted, p = self._wanted, self.params
+        self._mu_auto = p["mu"] == "auto"
+        self._want_contact = wanted["contact"]
+        self._want_wrench = wanted["micro"] or wanted["load"]
+        self._prediction_rate = p["prediction_rate"] if wanted["contact"] else 0.0
+        self._chain_rate = p["chain_state_rate"] if wanted["chain"] else 0.0
 
     def _stage_sample(self, stamp_ns: int, s: float, depth: float) -> None:
         if not self._stage_seen:
@@ -400,42 +428,49 @@ class ModelNode(Node):
         if tau >= duration:
             self._script_done = True
             now, tau = self._script_start + round(duration * 1e9), duration
+        t0 = time.perf_counter()
+        self._begin_samples()
         self._process(now, float(self._motion.position(tau)), self._scene.depth)
+        self._busy_s += time.perf_counter() - t0
         if self._script_done:
             self.get_logger().info(f"scripted motion finished after {duration:g} s; ~/reset plays it again")
 
     # -- the model and its outputs ------------------------------------------------------------
     def _process(self, stamp_ns: int, s: float, depth: float) -> None:
+        """One sample into the model and its outputs into the outbox (after _begin_samples; run at
+        every stage sample, so what is the same for a wake's samples is looked up there)."""
         t0 = time.perf_counter()
         model = self.model
         before = model.time
         out = model.feed(stamp_ns, s, depth)
-        t1 = time.perf_counter()
-        self._feed_s += t1 - t0
+        self._feed_s += time.perf_counter() - t0
         if not out.accepted:
             self.get_logger().warning(
                 f"stage sample dropped ({out.reason}): s={s!r} m, depth={depth!r} m at {stamp_ns} ns",
                 throttle_duration_sec=5.0)
             return
-        if out.what in ("reset", "resync", "start"):
+        if out.what != "advanced":  # start, reset, resync
             self._on_new_run(out)
         else:
             self._advanced += model.time - before
         self._newest_ns = stamp_ns
-        if self.params["mu"] == "auto":
+        if self._mu_auto:
             self.tracker.add_stage(stamp_ns * 1e-9, s)
             self._apply_estimate()
-        for event in out.events:
+        if out.events:
+            self._publish_events(out.events)
+        self._publish_outputs()
+        if not self._batching or len(self._outbox) >= _OUTBOX_MAX:
+            self._flush()
+
+    def _publish_events(self, events: tuple[SlipEventRecord, ...]) -> None:
+        for event in events:
             msg = SlipEvent()
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(event.stamp_ns, 1_000_000_000)
             msg.header.frame_id = "model"
             msg.kind = event.kind
             msg.cantilever = event.cantilever
             self._pub_events.publish(msg)
-        self._publish_outputs()
-        self._busy_s += time.perf_counter() - t0
-        if not self._batching or len(self._outbox) >= _OUTBOX_MAX:
-            self._flush()
 
     def _on_new_run(self, out: FeedOutcome) -> None:
         self.get_logger().info(f"new run from the stage sample at {self.model.epoch_ns} ns")
@@ -465,13 +500,10 @@ class ModelNode(Node):
                             "load": self._pub_load.get_subscription_count() > 0}
 
     def _publish_outputs(self) -> None:
-        self._refresh_wanted()
-        wanted = self._wanted
         model = self.model
-        p = self.params
         now = model.time
-        if wanted["contact"]:
-            rate = p["prediction_rate"]
+        if self._want_contact:
+            rate = self._prediction_rate
             if rate > 0.0:
                 key = math.floor(now * rate + 1e-9)
                 if key != self._prediction_key:
@@ -480,12 +512,14 @@ class ModelNode(Node):
                     model.predict()
                     self._predict_s += time.perf_counter() - t0
             self._publish_contact()
-        if wanted["chain"] and p["chain_state_rate"] > 0.0:
-            key = math.floor(now * p["chain_state_rate"] + 1e-9)
+        rate = self._chain_rate
+        if rate > 0.0:
+            key = math.floor(now * rate + 1e-9)
             if key != self._chain_key:
                 self._chain_key = key
                 self._publish_chain()
-        if wanted["micro"] or wanted["load"]:
+        if self._want_wrench:
+            wanted = self._wanted
             micro, load = model.readings()
             stamp = model.stamp_ns
             nan = math.nan  # axes the 3-axis sensors do not measure
@@ -496,12 +530,11 @@ class ModelNode(Node):
                     self._outbox.append((pub, cdr.encode(stamp, force, (nan, float(reading.torque_y), nan))))
 
     def _publish_contact(self) -> None:
-        c = self.model.contact()
-        centre = ChainState.STATE_STICK if c.centre_stuck else ChainState.STATE_SLIP
+        (stamp, friction, normal, moment, ratio, stuck, slipping, centre_stuck, shear, centre_normal,
+         gross, ahead) = self.model.contact()
         self._outbox.append((self._pub_contact, self._contact_cdr.encode(
-            c.stamp_ns, c.total_friction, c.total_normal_force, c.friction_moment, c.stick_ratio,
-            c.count_stuck, c.count_slipping, centre, c.centre_shear, c.centre_normal, c.gross_slip,
-            c.time_to_gross_slip)))
+            stamp, friction, normal, moment, ratio, stuck, slipping, _STICK if centre_stuck else _SLIP,
+            shear, centre_normal, gross, ahead)))
 
     def _publish_chain(self) -> None:
         prof = self.model.profile()

@@ -189,6 +189,13 @@ class OnlineStepper:
     def base_velocity(self) -> float:
         return float(self._sc[S_SD1])
 
+    def contact_values(self, end: int) -> tuple[float, float, float]:
+        """(total friction [N], base position [m], displacement of ``end`` [m]), read in place: the
+        online model's per-sample summary, which the copying properties made several times dearer.
+        The sum is numpy's over the same values in the same order as ``friction.sum()``."""
+        x = self._x
+        return float(np.add.reduce(x[:, X_F])), float(self._sc[S_S1]), float(x[end, X_U])
+
     @property
     def energy_flows(self) -> tuple[float, float, float]:
         """Accumulated (work of the base, friction dissipation, damping dissipation) [J]."""
