@@ -66,33 +66,61 @@ class ContactCdr:
 
 
 class ChainCdr:
-    """Serialised fingertip_msgs/ChainState for one frame_id, each array copied in one piece
-    (a typed ChainState is filled field by field, then converted again by rclpy)."""
+    """Serialised fingertip_msgs/ChainState for one frame_id.
+
+    The message's layout depends only on the number of ends, so it is laid out once per n: a
+    buffer with the lengths and paddings in place and a numpy view of it per array, into which
+    ``encode`` copies the values (one copy per array instead of a conversion, a copy and a join
+    of the pieces)."""
+
+    _FIELDS = (("index", "<i4"), ("rest_position", "<f8"), ("position", "<f8"), ("velocity", "<f8"),
+               ("friction", "<f8"), ("normal_force", "<f8"), ("state", "u1"), ("first_slip_time", "<f8"))
 
     def __init__(self, frame_id: str) -> None:
         self._frame = _frame(frame_id)
-        self._head = struct.Struct(f"<4siI{len(self._frame)}s2d").pack
-        self._length = struct.Struct("<I").pack
+        self._head = struct.Struct(f"<4siI{len(self._frame)}s2d")
+        self._n = -1
+        self._buffer = bytearray()
+        self._views: list[npt.NDArray[np.generic]] = []
+
+    def _layout(self, n: int) -> None:
+        """The buffer and views for n ends: per sequence, pad to 4, uint32 n, pad to the element's
+        size (also when n = 0, as Fast CDR writes it), the elements."""
+        offset = self._head.size - 4  # CDR alignment counts from the end of the encapsulation
+        places = []
+        for _, dtype in self._FIELDS:
+            size = np.dtype(dtype).itemsize
+            offset += -offset % 4
+            length_at = offset
+            offset += 4
+            offset += -offset % size
+            places.append((length_at, offset, dtype))
+            offset += size * n
+        buffer = bytearray(offset + 4)
+        views: list[npt.NDArray[np.generic]] = []
+        for length_at, start, dtype in places:
+            struct.pack_into("<I", buffer, length_at + 4, n)
+            views.append(np.frombuffer(buffer, dtype=dtype, count=n, offset=start + 4))
+        self._n, self._buffer, self._views = n, buffer, views
 
     def encode(self, stamp_ns: int, base_position: float, base_velocity: float,  # noqa: PLR0917
                index: npt.ArrayLike, rest_position: npt.ArrayLike, position: npt.ArrayLike,
                velocity: npt.ArrayLike, friction: npt.ArrayLike, normal_force: npt.ArrayLike,
                state: npt.ArrayLike, first_slip_time: npt.ArrayLike) -> bytes:
+        values = (index, rest_position, position, velocity, friction, normal_force, state, first_slip_time)
+        n = np.shape(index)[0] if np.ndim(index) else 0
+        for array in values:
+            if np.shape(array) != (n,):
+                raise ValueError(f"ChainState arrays: got shapes {[np.shape(a) for a in values]}; "
+                                 "allowed: one value per end in each")
+        if n != self._n:
+            self._layout(n)
         sec, nanosec = divmod(stamp_ns, _NS)
-        head = self._head(_ENCAPSULATION, sec, nanosec, self._frame, base_position, base_velocity)
-        parts = [head]
-        offset = len(head) - 4  # CDR alignment counts from the end of the encapsulation
-        for values, dtype in ((index, "<i4"), (rest_position, "<f8"), (position, "<f8"), (velocity, "<f8"),
-                              (friction, "<f8"), (normal_force, "<f8"), (state, "u1"),
-                              (first_slip_time, "<f8")):
-            data = np.ascontiguousarray(values, dtype=dtype)
-            pad = -offset % 4
-            parts += [bytes(pad), self._length(data.size)]
-            offset += pad + 4
-            pad = -offset % data.itemsize  # also before no elements, as Fast CDR writes it
-            parts += [bytes(pad), data.tobytes()]
-            offset += pad + data.nbytes
-        return b"".join(parts)
+        self._head.pack_into(self._buffer, 0, _ENCAPSULATION, sec, nanosec, self._frame, base_position,
+                             base_velocity)
+        for view, array in zip(self._views, values, strict=True):
+            view[...] = array  # numpy's casting: int64 -> int32, bool -> uint8, as before
+        return bytes(self._buffer)
 
 
 class WrenchCdr:

@@ -754,7 +754,7 @@ class OnlineModel:
         now = self.time
         first = stepper.first_slip_time
         first[~self._loaded] = now  # ends that carry no load cannot hold back gross slip
-        self._copy_state(stepper, ahead, now, first)
+        ahead.copy_state(stepper, time=now, first_slip_time=first)
         s0 = stepper.base_position
         total = max(math.ceil(cfg.prediction_horizon / cfg.prediction_dt - 1e-9), 1)
         done = 0

@@ -84,7 +84,8 @@ def _scene_params(scene: Scene) -> list[str]:
 
 
 def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: float, chain_rate: float,
-             rate: float, best_effort: bool = False, command: list[str] | None = None) -> dict[str, Any]:
+             rate: float, best_effort: bool = False, command: list[str] | None = None,
+             input_period: float | None = None) -> dict[str, Any]:
     """One case: the node (or ``command``, a stand-in given the node's arguments after its own, that
     takes the same stage and publishes the same contact topic) driven and measured."""
     # The benchmark needs a ROS graph, the package's cores do not.
@@ -102,6 +103,8 @@ def run_case(case: Case, *, seconds: float, warmup: float, prediction_rate: floa
     node_args = [*(command or [str(_executable())]), "--ros-args", "-r", f"__ns:={ns}", *_scene_params(scene),
                  "-p", "mu:=scene", "-p", "motion:=stage", "-p", f"prediction_rate:={prediction_rate!r}",
                  "-p", f"chain_state_rate:={chain_rate!r}", "-p", "diagnostics_period:=1.0"]
+    if input_period is not None:
+        node_args += ["-p", f"input_period:={input_period!r}"]
     if best_effort:
         for topic in ("contact", "chain_state"):
             override = f"qos_overrides.{ns}/fingertip/model/{topic}.publisher.reliability"
@@ -264,6 +267,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="instead of the node, a bare rclpy node with the node's traffic and no model "
                              "(benchmark/floor_node.py), on an executor timer, on its own loop, and "
                              "receiving only")
+    parser.add_argument("--input-period", type=float, default=None,
+                        help="the node's input_period [s] (default: the node's own default)")
     parser.add_argument("--node-command", default=None,
                         help="run this command line instead of the installed model_node (e.g. another "
                              "version of it, for a before/after comparison); it gets the node's arguments")
@@ -304,7 +309,8 @@ def main(argv: list[str] | None = None) -> int:
         result = run_case(known[name], seconds=args.seconds, warmup=args.warmup,
                           prediction_rate=args.prediction_rate, chain_rate=args.chain_rate, rate=args.rate,
                           best_effort=best_effort,
-                          command=args.node_command.split() if args.node_command else None)
+                          command=args.node_command.split() if args.node_command else None,
+                          input_period=args.input_period)
         d = result["diagnostics"]
         steps = max(round(1.0 / (args.rate * 1e-3)), 1)
         print(f"{result['case']}: n = {result['cantilevers']}, stage {args.rate:g} Hz, "

@@ -26,6 +26,9 @@ from rclpy.timer import Timer
 
 __all__ = ["Polled", "spin_inputs", "spin_polled", "take_waiting"]
 
+# The loop sleeps in slices of at most this long [ns], so that a stop comes within one of them.
+_SLICE_NS = 100_000_000
+
 
 class Polled(CallbackGroup):
     """A callback group the executor leaves alone: it does not even wait on its subscriptions."""
@@ -91,11 +94,17 @@ def spin_polled(
         while not stop.is_set() and node.context.ok() and server.is_alive():
             tick += period_ns
             delay = tick - time.monotonic_ns()
-            if delay > 0:
-                if stop.wait(delay * 1e-9):
-                    break
-            elif delay < -period_ns:
+            if delay < -period_ns:
                 tick = time.monotonic_ns()
+            # A plain sleep, not the stop event's timed wait: that cost about twice the CPU per
+            # wake here (60-80 us against 35-60 us on the project's 2-core machine), several
+            # percent of a core at the slip detector's 1 kHz. The signal handler sets ``stop``
+            # and the sleep then runs to its end (PEP 475), so a stop waits at most one slice.
+            while delay > 0 and not stop.is_set():
+                time.sleep(min(delay, _SLICE_NS) * 1e-9)
+                delay = tick - time.monotonic_ns()
+            if stop.is_set():
+                break
             try:
                 take()
             except Exception:

@@ -298,6 +298,27 @@ class OnlineStepper:
               else np.asarray(slip_direction, dtype=np.int64))
         if st.shape != (n,) or not np.all(np.abs(st) <= 1):
             raise ValueError(f"slip_direction: got {st!r}; allowed: ({n},) values in -1, 0, +1")
+        self._load_state(x_u, x_v, fric, first, st, float(time), float(base_position), float(base_velocity))
+
+    def copy_state(self, src: OnlineStepper, *, time: float,
+                   first_slip_time: npt.ArrayLike | None = None) -> None:
+        """``set_state`` with the state of ``src``, a stepper of the same chain (of any dt), without
+        the checks that its values passed when they were set: the look-ahead copies the present
+        state at every refresh, and the checks were a third of that copy's cost.
+        ``first_slip_time``: in place of ``src``'s (None: src's)."""
+        n = self.n
+        if src.n != n:
+            raise ValueError(f"copy_state: a stepper of {src.n} ends into one of {n}")
+        x = src._x
+        first = x[:, X_FIRST] if first_slip_time is None else np.asarray(first_slip_time, dtype=np.float64)
+        if first.shape != (n,):
+            raise ValueError(f"first_slip_time: got shape {first.shape}; allowed: ({n},), one value per end")
+        self._load_state(x[:, X_U], x[:, X_V], x[:, X_F], first, src._state[I_ST], float(time),
+                         float(src._sc[S_S1]), float(src._sc[S_SD1]))
+
+    def _load_state(self, x_u: FloatArray, x_v: FloatArray, fric: FloatArray, first: FloatArray,  # noqa: PLR0917
+                    st: IntArray, time: float, base_position: float, base_velocity: float) -> None:
+        n = self.n
         x, par, work, sc = self._x, self._par, self._work, self._sc
         x[:, X_U] = x_u
         x[:, X_V] = x_v
@@ -327,7 +348,7 @@ class OnlineStepper:
         unslipped = int(np.count_nonzero(np.isnan(first)))
         self._isc[K_UNSLIPPED] = unslipped
         sc[S_GROSS] = math.nan if unslipped else float(np.max(first))
-        sc[S_S1] = float(base_position)
-        sc[S_SD1] = float(base_velocity)
-        self._t0 = float(time)
+        sc[S_S1] = base_position
+        sc[S_SD1] = base_velocity
+        self._t0 = time
         self._steps = 0
