@@ -447,3 +447,39 @@ def test_scripted_motion_without_a_stage_on_its_clock(graph: Graph, model_node: 
     # within a step.
     got = sorted(((_stamp(e) - start) * 1e-9, int(e.kind), int(e.cantilever)) for e in node.events)
     assert_events_match(got, want)
+
+
+def test_one_chain_state_encoder_serves_chains_of_every_length() -> None:
+    """The node keeps one ChainState encoder, laid out for the chain's length: after a depth change
+    or a lift-off (another length, none) its bytes still read back as the values given, at the
+    length rclpy serialises (rclpy leaves its padding bytes unset, so only the length compares)."""
+    from fingertip_model.node_cdr import ChainCdr  # noqa: PLC0415
+    from rclpy.serialization import serialize_message  # noqa: PLC0415
+
+    encoder = ChainCdr("model")
+    rng = np.random.default_rng(7)
+    names = ("rest_position", "position", "velocity", "friction", "normal_force")
+    for n in (13, 0, 21, 13, 1):
+        index = np.arange(n, dtype=np.int64) - n // 2
+        floats = [rng.normal(size=n) for _ in names]
+        stuck = rng.random(n) > 0.5
+        state = np.where(stuck, ChainState.STATE_STICK, ChainState.STATE_SLIP)
+        first = np.where(stuck, np.nan, rng.random(n))
+        data = encoder.encode(1_700_000_000_000_000_000 + n, 0.5 * n, -0.1, index, *floats, state, first)
+        ref = ChainState()
+        ref.header.frame_id = "model"
+        ref.index = index.astype(np.int32).tolist()
+        for name, values in zip(names, floats, strict=True):
+            setattr(ref, name, values.tolist())
+        ref.state = state.astype(np.uint8).tobytes()
+        ref.first_slip_time = first.tolist()
+        assert len(data) == len(serialize_message(ref)), f"n = {n}"
+        got = deserialize_message(data, ChainState)
+        stamp = got.header.stamp
+        assert (stamp.sec, stamp.nanosec, got.header.frame_id) == (1_700_000_000, n, "model")
+        assert (got.base_position, got.base_velocity) == (0.5 * n, -0.1)
+        assert list(got.index) == index.tolist()
+        for name, values in zip(names, floats, strict=True):
+            assert np.array_equal(np.asarray(getattr(got, name)), values), (n, name)
+        assert bytes(got.state) == state.astype(np.uint8).tobytes()
+        assert np.array_equal(np.asarray(got.first_slip_time), first, equal_nan=True)
