@@ -108,11 +108,10 @@ class ChainCdr:
                velocity: npt.ArrayLike, friction: npt.ArrayLike, normal_force: npt.ArrayLike,
                state: npt.ArrayLike, first_slip_time: npt.ArrayLike) -> bytes:
         values = (index, rest_position, position, velocity, friction, normal_force, state, first_slip_time)
-        n = np.shape(index)[0] if np.ndim(index) else 0
-        for array in values:
-            if np.shape(array) != (n,):
-                raise ValueError(f"ChainState arrays: got shapes {[np.shape(a) for a in values]}; "
-                                 "allowed: one value per end in each")
+        n = len(index)  # type: ignore[arg-type]  # ArrayLike: the 1-D arrays or sequences given
+        if any(len(array) != n for array in values):  # type: ignore[arg-type]
+            raise ValueError(f"ChainState arrays: got shapes {[np.shape(a) for a in values]}; "
+                             "allowed: one value per end in each")
         if n != self._n:
             self._layout(n)
         sec, nanosec = divmod(stamp_ns, _NS)
