@@ -82,7 +82,7 @@ class _MuSpec(ParameterSpec):
 def _specs(scene: Scene) -> list[ParameterSpec]:
     inf = math.inf
     return [
-        ParameterSpec("scene", "paper", "Scene: a shipped name (paper) or a YAML file path, the format "
+        ParameterSpec("scene", "paper", "Scene [-]: a shipped name (paper) or a YAML file path, the format "
                       "fingertip-sim reads; its values are the defaults of the scene parameters",
                       check=lambda v: None if v else "a scene name or path"),
         ParameterSpec("radius", scene.radius, "Fingertip radius r [m]", low=1e-4, high=1.0),
@@ -92,7 +92,7 @@ def _specs(scene: Scene) -> list[ParameterSpec]:
         ParameterSpec("dr0", scene.dr0, "Link-spring cross-section radius dr0 [m] (0: no links)",
                       low=0.0, high=0.1),
         ParameterSpec("l0", scene.l0, "Cantilever spacing l0 [m]", low=1e-7, high=0.1),
-        ParameterSpec("inertia", scene.inertia, "Second moment of area: paper (pi dr^4) or circular "
+        ParameterSpec("inertia", scene.inertia, "Second moment of area [-]: paper (pi dr^4) or circular "
                       "(pi dr^4 / 4)", choices=("paper", "circular")),
         ParameterSpec("velocity", scene.velocity, "Drag velocity v of the scripted ramp s = v t [m/s]",
                       low=-1.0, high=1.0),
@@ -115,8 +115,9 @@ def _specs(scene: Scene) -> list[ParameterSpec]:
                 "the stage), scene (mu_s, mu_k) or a number (mu_s = mu_k)", False, check=_mu_choice),
         ParameterSpec("dt", 1e-3, "Fixed step of the model [s], a whole number of ns", low=1e-6, high=0.1),
         ParameterSpec("theta", 1.0, "Moreau-Jean theta [-] (1: L-stable)", low=0.5, high=1.0),
-        ParameterSpec("motion", "auto", "Base motion: stage (the stage topic), scene (the scene's scripted "
-                      "motion on the node's clock) or auto (scripted until a stage publisher appears)",
+        ParameterSpec("motion", "auto", "Base motion [-]: stage (the stage topic), scene (the scene's "
+                      "scripted motion on the node's clock) or auto (scripted until a stage publisher "
+                      "appears)",
                       choices=("auto", "stage", "scene")),
         ParameterSpec("script_rate", 100.0, "Rate of the scripted motion's samples [Hz]",
                       low=1.0, high=10000.0),

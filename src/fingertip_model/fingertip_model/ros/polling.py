@@ -21,10 +21,10 @@ from typing import Any
 from rclpy.callback_groups import CallbackGroup
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
-from rclpy.subscription import Subscription
+from rclpy.subscription import MessageInfo, Subscription
 from rclpy.timer import Timer
 
-__all__ = ["Polled", "spin_inputs", "spin_polled", "take_waiting"]
+__all__ = ["Polled", "spin_inputs", "spin_polled", "take_waiting", "take_waiting_received"]
 
 # The loop sleeps in slices of at most this long [ns], so that a stop comes within one of them.
 _SLICE_NS = 100_000_000
@@ -45,15 +45,25 @@ class Polled(CallbackGroup):
 
 def take_waiting(subscription: Subscription[Any], limit: int) -> list[bytes]:
     """The serialized messages waiting on ``subscription``, oldest first, at most ``limit``."""
-    out: list[bytes] = []
+    return [data for data, _ in _take(subscription, limit)]
+
+
+def take_waiting_received(subscription: Subscription[Any], limit: int) -> list[tuple[bytes, int]]:
+    """As ``take_waiting``, each message with the time DDS received it (the rmw's message info,
+    CLOCK_REALTIME [ns]): how long a sample waited before it was acted on."""
+    return [(data, info["received_timestamp"]) for data, info in _take(subscription, limit)]
+
+
+def _take(subscription: Subscription[Any], limit: int) -> list[tuple[bytes, MessageInfo]]:
+    out: list[tuple[bytes, MessageInfo]] = []
     handle = subscription.handle
     with handle:
         for _ in range(limit):
             # rclpy types the take as always giving a message; it gives None on an empty queue.
-            taken: tuple[bytes, Any] | None = handle.take_message(subscription.msg_type, True)
+            taken: tuple[bytes, MessageInfo] | None = handle.take_message(subscription.msg_type, True)
             if taken is None:
                 break
-            out.append(taken[0])
+            out.append(taken)
     return out
 
 

@@ -29,7 +29,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fingertip_model.ros.entry import StartupError, run_node
 from fingertip_model.ros.parameters import ParameterSet, ParameterSpec
-from fingertip_model.ros.polling import Polled, spin_inputs
+from fingertip_model.ros.polling import Polled, spin_inputs, take_waiting_received
 from fingertip_model.ros.qos import EVENTS, LATCHED
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.clock import Clock
@@ -38,7 +38,7 @@ from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.subscription import MessageInfo, Subscription
+from rclpy.subscription import MessageInfo
 
 from fingertip_model import topics
 from fingertip_msgs.msg import SlipWarning
@@ -116,22 +116,6 @@ _SPECS = [
         high=0.1,
     ),
 ]
-
-
-def _take_received(subscription: Subscription[Any], limit: int) -> list[tuple[bytes, int]]:
-    """The serialized messages waiting on ``subscription``, oldest first, at most ``limit``, each
-    with the time DDS received it (the rmw's message info, CLOCK_REALTIME [ns]). As
-    ``fingertip_model.ros.polling.take_waiting``, which drops that time."""
-    out: list[tuple[bytes, int]] = []
-    handle = subscription.handle
-    with handle:
-        for _ in range(limit):
-            # rclpy types the take as always giving a message; it gives None on an empty queue.
-            taken: tuple[bytes, MessageInfo] | None = handle.take_message(subscription.msg_type, True)
-            if taken is None:
-                break
-            out.append((taken[0], taken[1]["received_timestamp"]))
-    return out
 
 
 def _decode(data: bytes, doubles: int) -> tuple[float, tuple[float, ...]] | None:
@@ -233,7 +217,7 @@ class SlipDetectorNode(Node):
         with self._lock:
             batch: list[tuple[float, int, str, tuple[float, ...], int]] = []
             for sub, role in self._inputs:
-                for data, received in _take_received(sub, _TAKE_MAX):
+                for data, received in take_waiting_received(sub, _TAKE_MAX):
                     sample = self._sample(role, data)
                     if sample is not None:
                         batch.append((sample[0], len(batch), role, sample[1], received))
