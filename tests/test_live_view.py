@@ -75,10 +75,11 @@ def test_a_websocket_client_receives_decoded_messages_while_a_bag_plays(tmp_path
         channel = channels[LOAD_CELL]
         assert channel["encoding"] == "cdr" and channel["schemaEncoding"] == "ros2msg"
         assert channel["schemaName"] == "geometry_msgs/msg/WrenchStamped"
-        client.send_text(
-            json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": channel["id"]}]})
-        )
+        refusal = f"Unknown channel ID: {channel['id']}"
+        subscribe = json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": channel["id"]}]})
+        client.send_text(subscribe)
         subscribed_after = time.monotonic() - started
+        refused = 0
         store = get_typestore(Stores.EMPTY)
         store.register(get_types_from_msg(str(channel["schema"]), "geometry_msgs/msg/WrenchStamped"))
         decoded = []
@@ -90,6 +91,14 @@ def test_a_websocket_client_receives_decoded_messages_while_a_bag_plays(tmp_path
             except ConnectionError as err:  # the session ended: judged below, with its output
                 closed = str(err)
                 break
+            if opcode == 0x1 and json.loads(payload).get("message") == refusal:
+                # foxglove-sdk 0.30 advertises a new channel to its clients a moment before it
+                # accepts subscriptions to it (its log: "attempted to subscribe to unknown
+                # channel"); a client told so asks again, as the Foxglove app's user would.
+                refused += 1
+                time.sleep(0.1)
+                client.send_text(subscribe)
+                continue
             if opcode != 0x2 or payload[0] != 0x01:
                 continue
             subscription, _log_time = struct.unpack_from("<IQ", payload, 1)
@@ -102,9 +111,10 @@ def test_a_websocket_client_receives_decoded_messages_while_a_bag_plays(tmp_path
             runner.terminate()
             runner.wait(30)
     log = tmp_path / "out/live/logs/live_view.log"
+    log_text = log.read_text() if log.exists() else "(no log)"
     assert len(decoded) >= 200, (
         f"{len(decoded)} messages decoded ({closed or 'open'}; subscribed {subscribed_after:.1f} s after the "
-        f"runner started); runner:\n{out}\nlive_view:\n{log.read_text() if log.exists() else '(no log)'}"
+        f"runner started, refused {refused} times); runner:\n{out}\nlive_view:\n{log_text}"
     )
     for msg in decoded:
         # The bag's own values: its clock (t = 0 at 1700000000 s), friction negative, y unmeasured.
