@@ -68,6 +68,26 @@ def _stamp(w: SlipWarning) -> float:
     return w.header.stamp.sec + w.header.stamp.nanosec * 1e-9
 
 
+def _start_detector(tip: Path, *params: str) -> subprocess.Popen[str]:
+    args = [str(LIB / "slip_detector"), "--ros-args", "-p", f"fingertip:={tip}"]
+    for param in params:
+        args += ["-p", param]
+    return subprocess.Popen(
+        args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=dict(os.environ)
+    )
+
+
+def _replay_paper() -> None:
+    """bags/paper's three sensor streams, played once a subscriber is there."""
+    topics = "[/fingertip/micro_sensor/wrench,/fingertip/load_cell/wrench,/fingertip/stage/position]"
+    replay = subprocess.run(
+        [str(LIB / "bag_replay"), "--ros-args", "-p", f"bag:={ROOT / 'bags/paper'}",
+         "-p", "wait_for_subscribers:=20.0", "-p", f"topics:={topics}"],
+        capture_output=True, text=True, timeout=120, check=False, env=dict(os.environ),
+    )
+    assert replay.returncode == 0, replay.stderr
+
+
 def test_replayed_bag_gives_the_offline_warnings(listener: Listener, tmp_path: Path) -> None:
     tip = tmp_path / "tip.yaml"
     tip.write_text("".join(f"{k}: {v}\n" for k, v in TIP.items()))
@@ -88,33 +108,9 @@ def test_replayed_bag_gives_the_offline_warnings(listener: Listener, tmp_path: P
     expected = [json.loads(line) for line in offline.read_text().splitlines()]
     assert any(w["kind"] == SlipWarning.KIND_GROSS_SLIP for w in expected)
 
-    detector = subprocess.Popen(
-        [str(LIB / "slip_detector"), "--ros-args", "-p", f"fingertip:={tip}"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env=dict(os.environ),
-    )
+    detector = _start_detector(tip)
     try:
-        replay = subprocess.run(
-            [
-                str(LIB / "bag_replay"),
-                "--ros-args",
-                "-p",
-                f"bag:={ROOT / 'bags/paper'}",
-                "-p",
-                "wait_for_subscribers:=20.0",
-                "-p",
-                "topics:=[/fingertip/micro_sensor/wrench,"
-                "/fingertip/load_cell/wrench,/fingertip/stage/position]",
-            ],
-            capture_output=True,
-            text=True,
-            timeout=120,
-            check=False,
-            env=dict(os.environ),
-        )
-        assert replay.returncode == 0, replay.stderr
+        _replay_paper()
         wait_for(lambda: len(listener.warnings) >= len(expected), "the node's warnings", 20.0)
         time.sleep(1.5)  # nothing more may come, and the periodic state reports every sample taken
     finally:
@@ -155,33 +151,9 @@ def test_no_warning_is_sent_later_than_max_delay_after_its_evidence_arrived(
     # machine, the rule does not: a warning is sent within max_delay of its evidence or not at all.
     tip = tmp_path / "tip.yaml"
     tip.write_text("".join(f"{k}: {v}\n" for k, v in TIP.items()))
-    detector = subprocess.Popen(
-        [str(LIB / "slip_detector"), "--ros-args", "-p", f"fingertip:={tip}", "-p", "max_delay:=0.001"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env=dict(os.environ),
-    )
+    detector = _start_detector(tip, "max_delay:=0.001")
     try:
-        replay = subprocess.run(
-            [
-                str(LIB / "bag_replay"),
-                "--ros-args",
-                "-p",
-                f"bag:={ROOT / 'bags/paper'}",
-                "-p",
-                "wait_for_subscribers:=20.0",
-                "-p",
-                "topics:=[/fingertip/micro_sensor/wrench,"
-                "/fingertip/load_cell/wrench,/fingertip/stage/position]",
-            ],
-            capture_output=True,
-            text=True,
-            timeout=120,
-            check=False,
-            env=dict(os.environ),
-        )
-        assert replay.returncode == 0, replay.stderr
+        _replay_paper()
         time.sleep(1.5)
     finally:
         detector.terminate()
