@@ -156,7 +156,9 @@ class SlipDetectorNode(Node):
         self._arrivals: deque[tuple[float, int]] = deque(maxlen=_ARRIVALS_KEPT)
         self._received: dict[str, int] = {}
         self._withheld = 0
-        self._delays_ns: list[int] = []
+        # The latest and the largest delay from a sent warning's evidence arrival [ns].
+        self._delay_last_ns: int | None = None
+        self._delay_max_ns = 0
         self._pub = self.create_publisher(SlipWarning, topics.SLIP_WARNING, EVENTS)
         self._state = self.create_publisher(DiagnosticStatus, topics.SLIP_STATE, LATCHED)
         self._diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
@@ -298,7 +300,8 @@ class SlipDetectorNode(Node):
         self._pub.publish(msg)
         self._warnings += 1
         if delay is not None:
-            self._delays_ns.append(delay)
+            self._delay_last_ns = delay
+            self._delay_max_ns = max(self._delay_max_ns, delay)
         after = f"{delay * 1e-6:.1f} ms" if delay is not None else "unknown"
         self.get_logger().info(
             f"warning kind {w.kind} source {w.source} at {w.stamp:.4f} s, lead "
@@ -334,10 +337,10 @@ class SlipDetectorNode(Node):
         if self._withheld:
             level = DiagnosticStatus.WARN
             values.append(KeyValue(key="warnings_withheld_late", value=str(self._withheld)))
-        if self._delays_ns:
+        if self._delay_last_ns is not None:
             # From the evidence sample's arrival to the warning's publication.
-            values.append(KeyValue(key="warning_delay_last_ms", value=f"{self._delays_ns[-1] * 1e-6:.3g}"))
-            values.append(KeyValue(key="warning_delay_max_ms", value=f"{max(self._delays_ns) * 1e-6:.3g}"))
+            values.append(KeyValue(key="warning_delay_last_ms", value=f"{self._delay_last_ns * 1e-6:.3g}"))
+            values.append(KeyValue(key="warning_delay_max_ms", value=f"{self._delay_max_ns * 1e-6:.3g}"))
         status = DiagnosticStatus(
             level=level, name="slip_detector", message=message, hardware_id="fingertip", values=values
         )
